@@ -1,0 +1,11 @@
+// The compiled core of quadcap: each concept registers itself from its own bind_*.cpp.
+#include <pybind11/pybind11.h>
+
+namespace py = pybind11;
+
+void bind_controllability(py::module_& m);
+
+PYBIND11_MODULE(_core, m) {
+    m.doc() = "quadcap's C++ core (Eigen); the public API is the quadcap package";
+    bind_controllability(m);
+}

@@ -1,0 +1,33 @@
+// Controllability of a multicopter at hover with bounded rotor thrusts (SPEC 4.1, 4.2).
+//
+// The attainable virtual controls form the zonotope Omega = {B_f f : f_min <= f <= f_max}.
+// ACAI (Du, Quan, Yang, Cai, JGCD 2015) is the toolbox-convention margin of the hover point G in
+// Omega; the signed distance is the Euclidean one, from a bounded least-squares problem outside.
+#pragma once
+
+#include "quadcap/zonotope.hpp"
+
+namespace quadcap {
+
+// Checks shapes and values of (B_f, f_min, f_max, G); throws std::invalid_argument naming the
+// offending argument. f_min and f_max have one entry per column of B_f.
+void check_attainable_set(const Matrix& bf, const Vector& f_min, const Vector& f_max,
+                          const Vector& g);
+
+// Available control authority index (toolbox convention, SPEC 4.2).
+double acai(const Matrix& bf, const Vector& f_min, const Vector& f_max, const Vector& g);
+
+// ACAI for each row of `efficiencies` (cases x m): rotor j's column is scaled by eta_j.
+Vector acai_batch(const Matrix& bf, const Vector& f_min, const Vector& f_max, const Vector& g,
+                  const Matrix& efficiencies);
+
+// Euclidean signed distance from G to the boundary of Omega: the margin inside, minus the
+// distance min_f ||B_f f - G|| outside (0 on the boundary or when Omega has no interior and
+// contains G).
+double signed_distance(const Matrix& bf, const Vector& f_min, const Vector& f_max,
+                       const Vector& g);
+
+// Rank of the Kalman controllability matrix [B, AB, ..., A^(n-1) B].
+int kalman_rank(const Matrix& a, const Matrix& b);
+
+}  // namespace quadcap

@@ -1,0 +1,99 @@
+#include "quadcap/controllability.hpp"
+
+#include "quadcap/bounded_lsq.hpp"
+
+namespace quadcap {
+
+namespace {
+
+std::string shape(const Matrix& m) {
+    return std::to_string(m.rows()) + " x " + std::to_string(m.cols());
+}
+
+// Generators (scaled by the half-widths) and centre of Omega.
+void attainable_zonotope(const Matrix& bf, const Vector& f_min, const Vector& f_max,
+                         Matrix& generators, Vector& centre) {
+    generators = bf * (0.5 * (f_max - f_min)).asDiagonal();
+    centre = bf * (0.5 * (f_max + f_min));
+}
+
+}  // namespace
+
+void check_attainable_set(const Matrix& bf, const Vector& f_min, const Vector& f_max,
+                          const Vector& g) {
+    const auto m = bf.cols();
+    if (bf.rows() < 1 || bf.rows() > kMaxDim)
+        throw std::invalid_argument("B_f: expected 1 to 16 rows, got " + shape(bf));
+    if (m < bf.rows())
+        throw std::invalid_argument("B_f: fewer rotors (columns) than rows, got " + shape(bf));
+    if (f_min.size() != m || f_max.size() != m)
+        throw std::invalid_argument("f_min, f_max: expected a scalar or " + std::to_string(m) +
+                                    " entries (one per column of B_f)");
+    if (g.size() != bf.rows())
+        throw std::invalid_argument("G: expected " + std::to_string(bf.rows()) +
+                                    " entries (one per row of B_f), got " +
+                                    std::to_string(g.size()));
+    if (!bf.allFinite()) throw std::invalid_argument("B_f: must be finite (no NaN or inf)");
+    if (!f_min.allFinite() || !f_max.allFinite())
+        throw std::invalid_argument("f_min, f_max: must be finite (no NaN or inf)");
+    if (!g.allFinite()) throw std::invalid_argument("G: must be finite (no NaN or inf)");
+    for (Eigen::Index j = 0; j < m; ++j)
+        if (f_min(j) > f_max(j))
+            throw std::invalid_argument("f_min > f_max for rotor " + std::to_string(j + 1) +
+                                        ": must satisfy f_min <= f_max");
+}
+
+double acai(const Matrix& bf, const Vector& f_min, const Vector& f_max, const Vector& g) {
+    check_attainable_set(bf, f_min, f_max, g);
+    Matrix generators;
+    Vector centre;
+    attainable_zonotope(bf, f_min, f_max, generators, centre);
+    return zonotope_margin(generators, centre, g);
+}
+
+Vector acai_batch(const Matrix& bf, const Vector& f_min, const Vector& f_max, const Vector& g,
+                  const Matrix& efficiencies) {
+    check_attainable_set(bf, f_min, f_max, g);
+    if (efficiencies.cols() != bf.cols())
+        throw std::invalid_argument("efficiencies: expected " + std::to_string(bf.cols()) +
+                                    " columns (one per rotor), got " + shape(efficiencies));
+    if (!efficiencies.allFinite())
+        throw std::invalid_argument("efficiencies: must be finite (no NaN or inf)");
+    Vector out(efficiencies.rows());
+    Matrix generators;
+    Vector centre;
+    for (Eigen::Index i = 0; i < efficiencies.rows(); ++i) {
+        const Matrix scaled = bf * efficiencies.row(i).transpose().asDiagonal();
+        attainable_zonotope(scaled, f_min, f_max, generators, centre);
+        out(i) = zonotope_margin(generators, centre, g);
+    }
+    return out;
+}
+
+double signed_distance(const Matrix& bf, const Vector& f_min, const Vector& f_max,
+                       const Vector& g) {
+    const double margin = acai(bf, f_min, f_max, g);
+    if (margin > 0.0) return margin;  // inside: the least facet distance is the Euclidean one
+    const SmallVector f = bounded_least_squares(bf, g, f_min, f_max);
+    const double distance = (bf * f - g).norm();
+    return distance < kZeroMargin ? 0.0 : -distance;
+}
+
+int kalman_rank(const Matrix& a, const Matrix& b) {
+    if (a.rows() != a.cols()) throw std::invalid_argument("A: must be square, got " + shape(a));
+    if (b.rows() != a.rows())
+        throw std::invalid_argument("B: expected " + std::to_string(a.rows()) + " rows, got " +
+                                    shape(b));
+    const auto n = a.rows();
+    Matrix ctrb(n, n * b.cols());
+    Matrix block = b;
+    for (Eigen::Index k = 0; k < n; ++k) {
+        ctrb.middleCols(k * b.cols(), b.cols()) = block;
+        block = a * block;
+    }
+    Eigen::ColPivHouseholderQR<Matrix> qr(ctrb);
+    qr.setThreshold(1e-10);
+    return static_cast<int>(qr.rank());
+}
+
+}  // namespace quadcap

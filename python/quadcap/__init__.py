@@ -1,0 +1,23 @@
+"""quadcap: flight-control capability of multicopters with damaged rotors.
+
+The compiled kernels are exposed as they are (their docstrings carry the contract):
+`acai`, `acai_batch`, `signed_distance`, `kalman_rank`.
+"""
+
+from quadcap._core import acai, acai_batch, kalman_rank, signed_distance
+from quadcap.airframe import Airframe, Rotor
+from quadcap.config import ConfigError, airframe_preset, load_config
+
+__version__ = "0.1.0"
+__all__ = [
+    "Airframe",
+    "ConfigError",
+    "Rotor",
+    "__version__",
+    "acai",
+    "acai_batch",
+    "airframe_preset",
+    "kalman_rank",
+    "load_config",
+    "signed_distance",
+]
