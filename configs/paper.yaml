@@ -11,3 +11,49 @@ airframe:
     - {angle: 90, spin: 1}
     - {angle: 180, spin: -1}
     - {angle: 270, spin: 1}
+
+# ---------------------------------------------------------------- the paper's scenario (table 3)
+# As SPEC 7 reads it. Noise in physical units (SPEC 5.1): the paper's Q and R_d are read as
+# spectral densities, its R as a per-sample variance, and the filter is tuned consistently.
+controller:
+  gains:               # [kp, kd] per channel, PD on the error (rate targets zero)
+    thrust: [10.0, 8.0]
+    roll: [5.0, 0.8]
+    pitch: [2.0, 0.8]
+    yaw: [2.0, 0.4]
+  reference: {h: 10.0, psi: initial}   # hover at h = 10 m, psi_ref = psi(0)
+
+sim:
+  dt: 0.001            # s, the paper's 1 ms step (truth: RK4, zero-order hold)
+  duration: 10.0       # s
+  seed: 2014           # default; --seed overrides
+  initial_state: {phi: 0.5, theta: 0.5, psi: 5.5053, h: 10.0, p: 0.0, q: 0.0, r: 0.0, v_h: 0.0}
+  crash: {attitude_limit: 80.0, ground: 0.0}   # deg on |phi|, |theta|; m on h
+
+truth_noise:
+  process_density: 0.01        # (rad/s)^2/s on p, q, r and (m/s)^2/s on v_h (per step: q dt)
+  measurement_variance: 0.001  # per sample: rad^2, m^2, (rad/s)^2, (m/s)^2
+
+estimator:
+  tuning: spectral     # Q and R_d are spectral densities (per-step variance = value * dt)
+  Q: 0.01              # = truth_noise.process_density
+  # N^2/s on d = [d_T, d_L, d_M, d_N] (random walk): a lost-thrust density of 0.1 N^2/s per
+  # rotor mapped through diag(B_f B_f^T) = [4, 2 r^2, 2 r^2, 4 k_mu^2] (the paper's 0.001 lags)
+  R_d: [0.4, 0.01568, 0.01568, 0.4]
+  R: 0.001             # = truth_noise.measurement_variance
+  P0: 0.001            # the paper's P0 = 0.001 I
+  rotor_health: {guard: 0.05, tie_break: 0.01}   # hold k_hat_i below 5% of f_max
+
+faults:                # sigma = 0.0875 t (t from the start), from t = 1 s: a small jump, then a ramp
+  - rotor: 2           # k_2 = 1 - 0.7 sigma
+    points: [[1.0, 1.0], [1.0, 0.93875], [11.428571428571429, 0.3]]
+  - rotor: 3           # k_3 = 1 - 0.9 sigma
+    points: [[1.0, 1.0], [1.0, 0.92125], [11.428571428571429, 0.1]]
+
+assessment:
+  measure: acai
+  rho_fit:
+    family: double_exponential
+    coefficients: [-1.304, -9.793, 1.161, 0.9444]
+  capability_from: exact
+  epsilon: 0.5

@@ -11,12 +11,15 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 
 from quadcap.airframe import Airframe, Rotor
+
+if TYPE_CHECKING:
+    from quadcap.scenario import Scenario
 
 _REQUIRED: Any = object()
 
@@ -277,19 +280,29 @@ def airframe_preset(name: str) -> Airframe:
 # ---------------------------------------------------------------- the whole config
 
 
+SCENARIO_SECTIONS = ("controller", "sim", "truth_noise", "estimator", "faults", "assessment")
+
+
 @dataclass(frozen=True)
 class Config:
-    """A validated config. `text` is the YAML of what was validated (presets expanded)."""
+    """A validated config. `text` is the YAML of what was validated (presets expanded).
+    `scenario` is None for an airframe-only config (enough for `quadcap acai`)."""
 
     airframe: Airframe
     text: str
+    scenario: Scenario | None = None
 
 
 def parse_config(data: dict[str, Any]) -> Config:
+    from quadcap.scenario import parse_scenario
+
     top = Section(data, "")
     airframe = parse_airframe(top.section("airframe"))
+    scenario = None
+    if any(top.has(key) for key in SCENARIO_SECTIONS):
+        scenario = parse_scenario(top, airframe)
     top.done()
-    return Config(airframe=airframe, text=yaml.safe_dump(data, sort_keys=False))
+    return Config(airframe=airframe, text=yaml.safe_dump(data, sort_keys=False), scenario=scenario)
 
 
 def load_config(path: str | Path) -> Config:

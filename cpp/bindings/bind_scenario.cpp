@@ -1,0 +1,119 @@
+// Registration only: the scenario spec, the 1 kHz assessment loop and its parts (logic in
+// dynamics.hpp, controller.hpp, ekf.hpp, scenario.hpp).
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <optional>
+
+#include "quadcap/scenario.hpp"
+
+namespace py = pybind11;
+using namespace quadcap;
+
+void bind_scenario(py::module_& m) {
+    py::class_<RigidBody>(m, "RigidBody")
+        .def(py::init<>())
+        .def_readwrite("mass", &RigidBody::mass)
+        .def_readwrite("gravity", &RigidBody::gravity)
+        .def_readwrite("inertia", &RigidBody::inertia);
+    py::class_<PdGains>(m, "PdGains")
+        .def(py::init<>())
+        .def_readwrite("kp", &PdGains::kp)
+        .def_readwrite("kd", &PdGains::kd);
+    py::class_<HoverReference>(m, "HoverReference")
+        .def(py::init<>())
+        .def_readwrite("h", &HoverReference::h)
+        .def_readwrite("psi", &HoverReference::psi);
+    py::class_<EkfTuning>(m, "EkfTuning")
+        .def(py::init<>())
+        .def_readwrite("process", &EkfTuning::process)
+        .def_readwrite("fault", &EkfTuning::fault)
+        .def_readwrite("measurement", &EkfTuning::measurement)
+        .def_readwrite("initial", &EkfTuning::initial);
+    py::class_<HealthSchedule>(m, "HealthSchedule")
+        .def(py::init<>())
+        .def(py::init([](std::vector<double> t, std::vector<double> k) {
+                 return HealthSchedule{std::move(t), std::move(k)};
+             }),
+             py::arg("times"), py::arg("health"))
+        .def_readwrite("times", &HealthSchedule::times)
+        .def_readwrite("health", &HealthSchedule::health)
+        .def("at", &HealthSchedule::at, py::arg("t"));
+    py::enum_<FitFamily>(m, "FitFamily")
+        .value("quadratic", FitFamily::quadratic)
+        .value("double_exponential", FitFamily::double_exponential)
+        .value("fourier2", FitFamily::fourier2);
+    py::class_<RhoFit>(m, "RhoFit")
+        .def(py::init<>())
+        .def_readwrite("family", &RhoFit::family)
+        .def_readwrite("coefficients", &RhoFit::coefficients)
+        .def("__call__", &RhoFit::operator(), py::arg("tau"));
+    py::class_<MarginFunction>(m, "MarginFunction", "An exact margin rho(k) evaluated in C++.")
+        .def("__call__", [](const MarginFunction& f, const Eigen::VectorXd& k) { return f(k); },
+             py::arg("k"));
+    m.def("acai_margin", &acai_margin, py::arg("B_f"), py::arg("f_min"), py::arg("f_max"),
+          py::arg("G"));
+
+    py::class_<ScenarioSpec>(m, "ScenarioSpec")
+        .def(py::init<>())
+        .def_readwrite("body", &ScenarioSpec::body)
+        .def_readwrite("B_f", &ScenarioSpec::B_f)
+        .def_readwrite("f_min", &ScenarioSpec::f_min)
+        .def_readwrite("f_max", &ScenarioSpec::f_max)
+        .def_readwrite("gains", &ScenarioSpec::gains)
+        .def_readwrite("reference", &ScenarioSpec::reference)
+        .def_readwrite("dt", &ScenarioSpec::dt)
+        .def_readwrite("duration", &ScenarioSpec::duration)
+        .def_readwrite("initial_state", &ScenarioSpec::initial_state)
+        .def_readwrite("process_density", &ScenarioSpec::process_density)
+        .def_readwrite("measurement_variance", &ScenarioSpec::measurement_variance)
+        .def_readwrite("ekf", &ScenarioSpec::ekf)
+        .def_readwrite("faults", &ScenarioSpec::faults)
+        .def_readwrite("guard_fraction", &ScenarioSpec::guard_fraction)
+        .def_readwrite("tie_break", &ScenarioSpec::tie_break)
+        .def_readwrite("fit", &ScenarioSpec::fit)
+        .def_readwrite("epsilon", &ScenarioSpec::epsilon)
+        .def_readwrite("capability_from_exact", &ScenarioSpec::capability_from_exact)
+        .def_readwrite("attitude_limit", &ScenarioSpec::attitude_limit)
+        .def_readwrite("ground", &ScenarioSpec::ground)
+        .def_readwrite("margin", &ScenarioSpec::margin)
+        .def_property_readonly("steps", &ScenarioSpec::steps)
+        .def("validate", &ScenarioSpec::validate);
+
+    py::class_<StepProfile>(m, "StepProfile")
+        .def_readonly("dynamics", &StepProfile::dynamics)
+        .def_readonly("ekf", &StepProfile::ekf)
+        .def_readonly("rotor_health", &StepProfile::rotor_health)
+        .def_readonly("capability", &StepProfile::capability)
+        .def_readonly("margin", &StepProfile::margin)
+        .def_readonly("truth_margin", &StepProfile::truth_margin);
+    py::class_<ScenarioResult>(m, "ScenarioResult")
+        .def_readonly("time", &ScenarioResult::time)
+        .def_readonly("x", &ScenarioResult::x)
+        .def_readonly("k", &ScenarioResult::k)
+        .def_readonly("x_hat", &ScenarioResult::x_hat)
+        .def_readonly("d_hat", &ScenarioResult::d_hat)
+        .def_readonly("k_hat", &ScenarioResult::k_hat)
+        .def_readonly("f_c", &ScenarioResult::f_c)
+        .def_readonly("capability", &ScenarioResult::capability)
+        .def_readonly("rho_fit", &ScenarioResult::rho_fit)
+        .def_readonly("rho_exact", &ScenarioResult::rho_exact)
+        .def_readonly("rho_true", &ScenarioResult::rho_true)
+        .def_readonly("process_noise", &ScenarioResult::process_noise)
+        .def_readonly("measurement_noise", &ScenarioResult::measurement_noise)
+        .def_readonly("crash_time", &ScenarioResult::crash_time)
+        .def_readonly("crash_reason", &ScenarioResult::crash_reason)
+        .def_readonly("profile", &ScenarioResult::profile);
+
+    m.def(
+        "run_scenario",
+        [](const ScenarioSpec& spec, std::uint64_t seed, std::optional<Series> process_noise,
+           std::optional<Series> measurement_noise, bool profile) {
+            py::gil_scoped_release release;
+            return run_scenario(spec, seed, process_noise ? &*process_noise : nullptr,
+                                measurement_noise ? &*measurement_noise : nullptr, profile);
+        },
+        py::arg("spec"), py::arg("seed"), py::arg("process_noise") = py::none(),
+        py::arg("measurement_noise") = py::none(), py::arg("profile") = false);
+}

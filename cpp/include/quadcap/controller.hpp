@@ -1,0 +1,65 @@
+// PD hover controller with hover feed-forward and allocation to rotor thrusts (SPEC 7, paper
+// eq. 27 with the damping sign made consistent).
+#pragma once
+
+#include "quadcap/dynamics.hpp"
+
+#include <stdexcept>
+
+namespace quadcap {
+
+using Allocation = Eigen::Matrix<double, Eigen::Dynamic, 4, 0, kMaxRotors, 4>;  // m x 4
+
+struct PdGains {
+    // Channel order [thrust, roll, pitch, yaw] (the virtual-control order).
+    Eigen::Vector4d kp = Eigen::Vector4d::Zero();
+    Eigen::Vector4d kd = Eigen::Vector4d::Zero();
+};
+
+struct HoverReference {
+    double h = 0.0;    // m
+    double psi = 0.0;  // rad
+};
+
+// The feed-forward m g / (cos phi cos theta) is limited by this floor on the cosine product, so
+// that a vehicle on its side does not command unbounded thrust.
+constexpr double kTiltCompensationFloor = 0.1;
+
+// u_c = PD on the error to the hover reference (all rate targets zero) plus hover feed-forward.
+inline Control pd_control(const RigidBody& body, const PdGains& g, const HoverReference& ref,
+                          const State& x) {
+    const double tilt = std::max(std::cos(x(0)) * std::cos(x(1)), kTiltCompensationFloor);
+    Control u;
+    u(0) = body.mass * body.gravity / tilt + g.kp(0) * (ref.h - x(3)) - g.kd(0) * x(7);
+    u(1) = -g.kp(1) * x(0) - g.kd(1) * x(4);
+    u(2) = -g.kp(2) * x(1) - g.kd(2) * x(5);
+    u(3) = g.kp(3) * wrap_angle(ref.psi - x(2)) - g.kd(3) * x(6);
+    return u;
+}
+
+// Rotor thrust commands f_c = clip(B_f^+ u_c, f_min, f_max): the least-norm allocation, clipped.
+class Allocator {
+public:
+    Allocator() = default;
+    Allocator(const Effectiveness& bf, const RotorVector& f_min, const RotorVector& f_max)
+        : f_min_(f_min), f_max_(f_max) {
+        if (bf.cols() < 4) throw std::invalid_argument("B_f: needs at least 4 rotors (columns)");
+        const Eigen::MatrixXd dense = bf;
+        Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(dense);
+        if (cod.rank() < 4)
+            throw std::invalid_argument("B_f: rank below 4, cannot allocate thrust, roll, "
+                                        "pitch and yaw");
+        pinv_ = cod.pseudoInverse();
+    }
+    void allocate(const Control& u, RotorVector& f) const {
+        f.noalias() = pinv_ * u;
+        f = f.cwiseMax(f_min_).cwiseMin(f_max_);
+    }
+    const Allocation& pseudo_inverse() const { return pinv_; }
+
+private:
+    Allocation pinv_;
+    RotorVector f_min_, f_max_;
+};
+
+}  // namespace quadcap

@@ -1,0 +1,130 @@
+// The 1 kHz real-time assessment loop (SPEC 5, 7): truth dynamics with rotor damage and noise,
+// PD control and allocation, the fault EKF, rotor health k_hat, rho_hat (fitted surrogate and
+// exact margin) and the capability P. Everything per step is fixed-size or max-size Eigen; the
+// result buffers are sized once per run.
+#pragma once
+
+#include "quadcap/controller.hpp"
+#include "quadcap/ekf.hpp"
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace quadcap {
+
+// Rotor health k_i(t) as a piecewise-linear function through knots (t_j, k_j), held before the
+// first and after the last knot; a repeated time is a jump (the later knot wins at that time).
+// No knots: healthy (k = 1). Step and ramp faults are written as knots by the caller.
+struct HealthSchedule {
+    std::vector<double> times;   // s, non-decreasing
+    std::vector<double> health;  // in [0, 1]
+    double at(double t) const;
+};
+
+// Rotor health from the estimated fault vector (SPEC 5.2, paper eq. 23):
+// minimise ||B_f (I - K) f_c - d||^2 over k in [0, 1]^m.
+// - Four rotors with invertible B_f: separable, 1 - k_i = (B_f^-1 d)_i / f_c,i.
+// - Otherwise underdetermined: the tie-breaker adds tie_break^2 ||k - k_prev||^2 (N^2), so among
+//   the (near-)minimisers the one closest to the previous estimate wins, starting from healthy;
+//   solved as a bounded least-squares problem of m unknowns.
+// A rotor commanded below guard_fraction * f_max carries no information about its health: its
+// estimate is held.
+class RotorHealthEstimator {
+public:
+    RotorHealthEstimator() = default;
+    RotorHealthEstimator(const Effectiveness& bf, const RotorVector& f_max, double guard_fraction,
+                         double tie_break);
+    void reset();
+    const RotorVector& update(const Control& d, const RotorVector& f_c);
+    const RotorVector& estimate() const { return k_; }
+    bool separable() const { return separable_; }
+
+private:
+    Effectiveness bf_;
+    Eigen::Matrix4d bf_inverse_ = Eigen::Matrix4d::Identity();
+    RotorVector guard_;
+    RotorVector k_;
+    double tie_break_ = 0.0;
+    bool separable_ = false;
+};
+
+// The fitted surrogate rho_hat(tau), tau = prod k_i (paper eqs. 24-25). Coefficients:
+// quadratic [a, b, c] (a t^2 + b t + c); double_exponential [a, b, c, d] (a e^(b t) + c e^(d t));
+// fourier2 [a0, a1, b1, a2, b2, w] (a0 + a1 cos wt + b1 sin wt + a2 cos 2wt + b2 sin 2wt).
+enum class FitFamily { quadratic, double_exponential, fourier2 };
+
+struct RhoFit {
+    FitFamily family = FitFamily::double_exponential;
+    Eigen::Matrix<double, 6, 1> coefficients = Eigen::Matrix<double, 6, 1>::Zero();
+    double operator()(double tau) const;
+};
+
+// The exact margin rho(k) for rotor health k (a facet table, SPEC 4.4); any callable works.
+using MarginFunction = std::function<double(const Eigen::Ref<const Eigen::VectorXd>&)>;
+
+// ACAI of the airframe with rotor i's column scaled by k_i, by facet enumeration on each call
+// (exact; allocates; a stand-in until a precomputed facet table is supplied).
+MarginFunction acai_margin(const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
+                           const Eigen::VectorXd& f_max, const Eigen::VectorXd& g);
+
+struct ScenarioSpec {
+    RigidBody body;
+    Eigen::MatrixXd B_f;  // 4 x m, rows [T, L, M, N]
+    Eigen::VectorXd f_min, f_max;  // N, per rotor
+    PdGains gains;
+    HoverReference reference;
+    double dt = 1e-3;       // s
+    double duration = 1.0;  // s
+    State initial_state = State::Zero();
+    // Truth noise: process spectral density on p, q, r, v_h ((rad/s)^2/s, (m/s)^2/s), added as
+    // per-step increments of variance q dt; measurement variance per sample (rad^2, m^2, ...).
+    Eigen::Vector4d process_density = Eigen::Vector4d::Zero();
+    Measurement measurement_variance = Measurement::Zero();
+    EkfTuning ekf;  // per-step variances
+    std::vector<HealthSchedule> faults;  // one per rotor
+    double guard_fraction = 0.05;
+    double tie_break = 0.01;  // N
+    RhoFit fit;
+    double epsilon = 1.0;
+    bool capability_from_exact = true;
+    double attitude_limit = 1.3962634015954636;  // rad (80 deg), |phi| or |theta| beyond: crash
+    double ground = 0.0;                          // m, h below: crash
+    MarginFunction margin;  // may be empty: rho_hat_exact and rho_true are then NaN
+
+    int rotors() const { return static_cast<int>(B_f.cols()); }
+    int steps() const;
+    void validate() const;  // std::invalid_argument naming the field
+};
+
+using Series = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// Mean wall time per step of each part of the loop, ns (filled when profiling is asked for).
+struct StepProfile {
+    double dynamics = 0;      // controller, allocation, damage, truth RK4 and noise
+    double ekf = 0;           // predict and update
+    double rotor_health = 0;  // k_hat
+    double capability = 0;    // fit surrogate and P
+    double margin = 0;        // exact margin at k_hat
+    double truth_margin = 0;  // exact margin at the true k (diagnostic, cached while k is fixed)
+};
+
+struct ScenarioResult {
+    Eigen::VectorXd time;                    // s, one row per recorded step
+    Series x, k, x_hat, d_hat, k_hat, f_c;   // truth, truth health, estimates, commands
+    Eigen::VectorXd capability, rho_fit, rho_exact, rho_true;
+    Series process_noise, measurement_noise;  // the noise used, physical units (all steps)
+    double crash_time = std::numeric_limits<double>::quiet_NaN();
+    std::string crash_reason;  // empty: no crash
+    StepProfile profile;
+};
+
+// Runs the scenario. Noise is drawn from a seeded generator unless both noise arrays are given
+// (steps x 4 process increments, steps x 8 measurement errors, physical units; row i enters the
+// step from t_i to t_i+1 and the measurement at t_i+1).
+ScenarioResult run_scenario(const ScenarioSpec& spec, std::uint64_t seed,
+                            const Series* process_noise = nullptr,
+                            const Series* measurement_noise = nullptr, bool profile = false);
+
+}  // namespace quadcap

@@ -1,0 +1,319 @@
+#include "quadcap/scenario.hpp"
+
+#include "quadcap/bounded_lsq.hpp"
+#include "quadcap/controllability.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <stdexcept>
+
+namespace quadcap {
+
+namespace {
+
+// Standard normal deviates by Marsaglia's polar method on a 64-bit Mersenne twister: the same
+// sequence for the same seed on every platform (std::normal_distribution is not portable).
+class NormalSource {
+public:
+    explicit NormalSource(std::uint64_t seed) : engine_(seed) {}
+    double operator()() {
+        if (has_spare_) {
+            has_spare_ = false;
+            return spare_;
+        }
+        double u, v, s;
+        do {
+            u = 2.0 * uniform() - 1.0;
+            v = 2.0 * uniform() - 1.0;
+            s = u * u + v * v;
+        } while (s >= 1.0 || s == 0.0);
+        const double scale = std::sqrt(-2.0 * std::log(s) / s);
+        spare_ = v * scale;
+        has_spare_ = true;
+        return u * scale;
+    }
+
+private:
+    double uniform() { return static_cast<double>(engine_() >> 11) * 0x1.0p-53; }
+    std::mt19937_64 engine_;
+    double spare_ = 0.0;
+    bool has_spare_ = false;
+};
+
+using Clock = std::chrono::steady_clock;
+
+double elapsed_ns(Clock::time_point& since) {
+    const auto now = Clock::now();
+    const double ns = std::chrono::duration<double, std::nano>(now - since).count();
+    since = now;
+    return ns;
+}
+
+}  // namespace
+
+double HealthSchedule::at(double t) const {
+    const std::size_t n = times.size();
+    if (n == 0) return 1.0;
+    if (t < times[0]) return health[0];
+    std::size_t j = 0;  // the last knot with times[j] <= t
+    while (j + 1 < n && times[j + 1] <= t) ++j;
+    if (j + 1 == n) return health[j];
+    const double w = (t - times[j]) / (times[j + 1] - times[j]);
+    return health[j] + w * (health[j + 1] - health[j]);
+}
+
+RotorHealthEstimator::RotorHealthEstimator(const Effectiveness& bf, const RotorVector& f_max,
+                                           double guard_fraction, double tie_break)
+    : bf_(bf), guard_(guard_fraction * f_max), tie_break_(tie_break) {
+    if (bf.cols() == 4) {
+        const Eigen::Matrix4d square = bf;
+        Eigen::JacobiSVD<Eigen::Matrix4d> svd(square);
+        const auto sv = svd.singularValues();
+        separable_ = sv(3) > 1e-9 * sv(0);
+        if (separable_) bf_inverse_ = square.inverse();
+    }
+    reset();
+}
+
+void RotorHealthEstimator::reset() { k_ = RotorVector::Ones(bf_.cols()); }
+
+const RotorVector& RotorHealthEstimator::update(const Control& d, const RotorVector& f_c) {
+    const int m = static_cast<int>(bf_.cols());
+    if (separable_) {
+        const Eigen::Vector4d lost = bf_inverse_ * d;  // (I - K) f_c, N per rotor
+        for (int i = 0; i < 4; ++i)
+            if (f_c(i) > guard_(i)) k_(i) = std::clamp(1.0 - lost(i) / f_c(i), 0.0, 1.0);
+        return k_;
+    }
+    // e = 1 - k: minimise ||A e - d||^2 + w^2 ||e - e_prev||^2, A = B_f diag(f_c), e in [0, 1].
+    // With M = A^T A + w^2 I = L L^T this is ||L^T e - L^-1 (A^T d + w^2 e_prev)||^2 + const.
+    const Effectiveness a = bf_ * f_c.asDiagonal();
+    const RotorVector e_prev = RotorVector::Ones(m) - k_;
+    SmallMatrix normal = a.transpose() * a;
+    normal.diagonal().array() += tie_break_ * tie_break_;
+    const Eigen::LLT<SmallMatrix> llt(normal);
+    const SmallMatrix lt = llt.matrixU();
+    SmallVector rhs = a.transpose() * d + tie_break_ * tie_break_ * e_prev;
+    llt.matrixL().solveInPlace(rhs);
+    SmallVector lo = SmallVector::Zero(m), hi = SmallVector::Ones(m);
+    for (int i = 0; i < m; ++i)
+        if (!(f_c(i) > guard_(i))) lo(i) = hi(i) = e_prev(i);  // held: fixed at the last value
+    const SmallVector e = bounded_least_squares(lt, rhs, lo, hi);
+    k_ = (RotorVector::Ones(m) - e).cwiseMax(0.0).cwiseMin(1.0);
+    return k_;
+}
+
+double RhoFit::operator()(double tau) const {
+    const auto& c = coefficients;
+    switch (family) {
+        case FitFamily::quadratic:
+            return (c(0) * tau + c(1)) * tau + c(2);
+        case FitFamily::double_exponential:
+            return c(0) * std::exp(c(1) * tau) + c(2) * std::exp(c(3) * tau);
+        case FitFamily::fourier2: {
+            const double wt = c(5) * tau;
+            return c(0) + c(1) * std::cos(wt) + c(2) * std::sin(wt) + c(3) * std::cos(2 * wt) +
+                   c(4) * std::sin(2 * wt);
+        }
+    }
+    return std::numeric_limits<double>::quiet_NaN();
+}
+
+MarginFunction acai_margin(const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
+                           const Eigen::VectorXd& f_max, const Eigen::VectorXd& g) {
+    check_attainable_set(bf, f_min, f_max, g);
+    return [bf, f_min, f_max, g](const Eigen::Ref<const Eigen::VectorXd>& k) {
+        return acai(bf * k.asDiagonal(), f_min, f_max, g);
+    };
+}
+
+int ScenarioSpec::steps() const { return static_cast<int>(std::llround(duration / dt)); }
+
+void ScenarioSpec::validate() const {
+    const auto m = B_f.cols();
+    if (B_f.rows() != 4) throw std::invalid_argument("B_f: expected 4 rows [T, L, M, N]");
+    if (m < 4 || m > kMaxRotors)
+        throw std::invalid_argument("B_f: expected 4 to 16 rotors (columns)");
+    if (f_min.size() != m || f_max.size() != m)
+        throw std::invalid_argument("f_min, f_max: expected one entry per rotor");
+    if (static_cast<Eigen::Index>(faults.size()) != m)
+        throw std::invalid_argument("faults: expected one schedule per rotor");
+    for (const auto& s : faults)
+        if (s.times.size() != s.health.size())
+            throw std::invalid_argument("faults: times and health differ in length");
+    if (!(dt > 0.0)) throw std::invalid_argument("dt: must be > 0");
+    if (!(duration > 0.0)) throw std::invalid_argument("duration: must be > 0");
+    if (steps() < 1) throw std::invalid_argument("duration: shorter than one step dt");
+    if (!(epsilon > 0.0)) throw std::invalid_argument("epsilon: must be > 0");
+    if (!(body.mass > 0.0) || !(body.inertia.minCoeff() > 0.0))
+        throw std::invalid_argument("body: mass and inertia must be > 0");
+    if (capability_from_exact && !margin)
+        throw std::invalid_argument("margin: P from the exact margin needs a margin function");
+}
+
+ScenarioResult run_scenario(const ScenarioSpec& spec, std::uint64_t seed,
+                            const Series* process_noise, const Series* measurement_noise,
+                            bool profile) {
+    spec.validate();
+    const int n = spec.steps();
+    const int m = spec.rotors();
+    const double dt = spec.dt;
+    constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+    ScenarioResult out;
+    if ((process_noise == nullptr) != (measurement_noise == nullptr))
+        throw std::invalid_argument("noise: give both process and measurement noise, or neither");
+    if (process_noise != nullptr) {
+        if (process_noise->rows() != n || process_noise->cols() != 4)
+            throw std::invalid_argument("process_noise: expected " + std::to_string(n) +
+                                        " x 4 (steps x [p, q, r, v_h])");
+        if (measurement_noise->rows() != n || measurement_noise->cols() != 8)
+            throw std::invalid_argument("measurement_noise: expected " + std::to_string(n) +
+                                        " x 8 (steps x states)");
+        out.process_noise = *process_noise;
+        out.measurement_noise = *measurement_noise;
+    } else {
+        out.process_noise.resize(n, 4);
+        out.measurement_noise.resize(n, 8);
+        NormalSource normal(seed);
+        const Eigen::Vector4d q_sd = (spec.process_density * dt).cwiseSqrt();
+        const Measurement r_sd = spec.measurement_variance.cwiseSqrt();
+        for (int i = 0; i < n; ++i) {
+            for (int j = 0; j < 4; ++j) out.process_noise(i, j) = q_sd(j) * normal();
+            for (int j = 0; j < 8; ++j) out.measurement_noise(i, j) = r_sd(j) * normal();
+        }
+    }
+
+    out.time.resize(n);
+    out.x.resize(n, 8);
+    out.k.resize(n, m);
+    out.x_hat.resize(n, 8);
+    out.d_hat.resize(n, 4);
+    out.k_hat.resize(n, m);
+    out.f_c.resize(n, m);
+    out.capability.resize(n);
+    out.rho_fit.resize(n);
+    out.rho_exact.resize(n);
+    out.rho_true.resize(n);
+
+    const Effectiveness bf = spec.B_f;
+    const RotorVector f_min = spec.f_min, f_max = spec.f_max;
+    const Allocator allocator(bf, f_min, f_max);
+    FaultEkf ekf(spec.body, spec.ekf, dt);
+    ekf.reset(spec.initial_state);
+    RotorHealthEstimator health(bf, f_max, spec.guard_fraction, spec.tie_break);
+    State x_ref = State::Zero();
+    x_ref(2) = spec.reference.psi;
+    x_ref(3) = spec.reference.h;
+
+    // rho_hat (both) and P (paper eqs. 18, 24-26) from the estimate and k_hat.
+    double rho_fit = 0.0, rho_exact = kNaN, capability = 0.0;
+    auto assess = [&](Clock::time_point& clock) {
+        const RotorVector& k_hat = health.estimate();
+        if (spec.margin) rho_exact = spec.margin(k_hat);
+        if (profile) out.profile.margin += elapsed_ns(clock);
+        rho_fit = spec.fit(k_hat.prod());
+        State error = ekf.estimate().head<8>() - x_ref;
+        error(2) = wrap_angle(error(2));
+        const double rho = spec.capability_from_exact ? rho_exact : rho_fit;
+        const double radius = spec.epsilon * rho;
+        capability = radius > 0.0 ? std::max(1.0 - error.norm() / radius, 0.0) : 0.0;
+        if (profile) out.profile.capability += elapsed_ns(clock);
+    };
+
+    State x = spec.initial_state;
+    RotorVector k_true(m), k_cached = RotorVector::Constant(m, kNaN), f_c(m);
+    double rho_true = kNaN;
+    Control u_c;
+    auto clock = Clock::now();
+    assess(clock);
+
+    int rows = n;
+    for (int i = 0; i < n; ++i) {
+        const double t = i * dt;
+        if (profile) clock = Clock::now();
+        for (int j = 0; j < m; ++j) k_true(j) = spec.faults[j].at(t);
+        // The controller sees the estimate; the EKF is told the clipped command B_f f_c.
+        allocator.allocate(pd_control(spec.body, spec.gains, spec.reference,
+                                      ekf.estimate().head<8>()),
+                           f_c);
+        u_c.noalias() = bf * f_c;
+        const Control u = bf * k_true.cwiseProduct(f_c);  // delivered: rotor i gives k_i f_c,i
+        if (profile) out.profile.dynamics += elapsed_ns(clock);
+        if (spec.margin && k_true != k_cached) {
+            rho_true = spec.margin(k_true);
+            k_cached = k_true;
+        }
+        if (profile) out.profile.truth_margin += elapsed_ns(clock);
+
+        out.time(i) = t;
+        out.x.row(i) = x.transpose();
+        out.k.row(i) = k_true.transpose();
+        out.x_hat.row(i) = ekf.estimate().head<8>().transpose();
+        out.d_hat.row(i) = ekf.estimate().tail<4>().transpose();
+        out.k_hat.row(i) = health.estimate().transpose();
+        out.f_c.row(i) = f_c.transpose();
+        out.capability(i) = capability;
+        out.rho_fit(i) = rho_fit;
+        out.rho_exact(i) = rho_exact;
+        out.rho_true(i) = rho_true;
+        if (profile) clock = Clock::now();
+
+        x = rk4_step(spec.body, x, u, dt);
+        x.tail<4>() += out.process_noise.row(i).transpose();
+        const double t_next = (i + 1) * dt;
+        const char* crash = nullptr;
+        if (!x.allFinite())
+            crash = "non-finite state";
+        else if (std::abs(x(0)) > spec.attitude_limit || std::abs(x(1)) > spec.attitude_limit)
+            crash = "attitude beyond limit";
+        else if (x(3) < spec.ground)
+            crash = "ground";
+        if (crash != nullptr) {
+            out.crash_time = t_next;
+            out.crash_reason = crash;
+            rows = i + 1;
+            break;
+        }
+        const Measurement y = x + out.measurement_noise.row(i).transpose();
+        if (profile) out.profile.dynamics += elapsed_ns(clock);
+
+        ekf.predict(u_c);
+        ekf.update(y);
+        if (profile) out.profile.ekf += elapsed_ns(clock);
+        if (!ekf.estimate().allFinite()) {
+            out.crash_time = t_next;
+            out.crash_reason = "non-finite estimate";
+            rows = i + 1;
+            break;
+        }
+        health.update(ekf.estimate().tail<4>(), f_c);
+        if (profile) out.profile.rotor_health += elapsed_ns(clock);
+        assess(clock);
+    }
+
+    if (rows < n) {
+        out.time.conservativeResize(rows);
+        out.x.conservativeResize(rows, Eigen::NoChange);
+        out.k.conservativeResize(rows, Eigen::NoChange);
+        out.x_hat.conservativeResize(rows, Eigen::NoChange);
+        out.d_hat.conservativeResize(rows, Eigen::NoChange);
+        out.k_hat.conservativeResize(rows, Eigen::NoChange);
+        out.f_c.conservativeResize(rows, Eigen::NoChange);
+        out.capability.conservativeResize(rows);
+        out.rho_fit.conservativeResize(rows);
+        out.rho_exact.conservativeResize(rows);
+        out.rho_true.conservativeResize(rows);
+    }
+    if (profile) {
+        auto& p = out.profile;
+        for (double* v : {&p.dynamics, &p.ekf, &p.rotor_health, &p.capability, &p.margin,
+                          &p.truth_margin})
+            *v /= rows;
+    }
+    return out;
+}
+
+}  // namespace quadcap
