@@ -52,8 +52,16 @@ faults:                # sigma = 0.0875 t (t from the start), from t = 1 s: a sm
 
 assessment:
   measure: acai
+  # rho_hat(tau), tau = prod k_i (paper eqs. 24-25), in the measure's units. A placeholder until
+  # `quadcap fit-rho` output replaces it: a one-off least-squares fit to 300 ACAI values with k
+  # uniform in [0.6, 1]^4 (seed 2014), negative margins clipped to 0; R^2 = 0.66 (a one-variable
+  # surrogate of a four-variable function; SPEC 6.1). The paper's own coefficients
+  # [-1.304, -9.793, 1.161, 0.9444] are for its recovery-degree rho_T with an unstated T.
   rho_fit:
     family: double_exponential
-    coefficients: [-1.304, -9.793, 1.161, 0.9444]
-  capability_from: exact
+    coefficients: [5.0294, 1.8054, -5.1382, 1.7156]
+  capability_from: exact   # P uses the exact margin of k_hat; the fit is recorded alongside
+  # Controller coefficient epsilon (paper eq. 19, 28): NOT measured yet. 0.5 is a placeholder in
+  # the middle of (0, 1], chosen so that the healthy hover (state error ~0.01) has P near 1; the
+  # epsilon issue (SPEC 6.2, Monte-Carlo of this PD controller) replaces it with a measured value.
   epsilon: 0.5

@@ -17,6 +17,9 @@ void bind_scenario(py::module_& m) {
         .def_readwrite("mass", &RigidBody::mass)
         .def_readwrite("gravity", &RigidBody::gravity)
         .def_readwrite("inertia", &RigidBody::inertia);
+    m.def("state_derivative", &state_derivative, py::arg("body"), py::arg("x"), py::arg("u"));
+    m.def("state_jacobian", &state_jacobian, py::arg("body"), py::arg("x"), py::arg("u"));
+    m.def("rk4_step", &rk4_step, py::arg("body"), py::arg("x"), py::arg("u"), py::arg("dt"));
     py::class_<PdGains>(m, "PdGains")
         .def(py::init<>())
         .def_readwrite("kp", &PdGains::kp)

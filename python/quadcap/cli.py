@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 import click
@@ -92,3 +93,58 @@ def acai(config: str | None, failures: str, give_up: tuple[str, ...], as_json: b
             f"{failed:>10}  {c.acai:>10.4f}  {c.signed_distance:>11.4f}  "
             f"{c.rank:>3}/{c.states:<2}  {'yes' if c.controllable else 'no'}"
         )
+
+
+@main.command()
+@config_argument
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="HDF5 results file (default: <config name>.h5 in the working directory).",
+)
+@click.option(
+    "--seed",
+    type=click.IntRange(0, 2**63 - 1),
+    default=None,
+    help="Noise seed (default: the config's sim.seed, else a fresh random one).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
+def simulate(config: str | None, output: str | None, seed: int | None, as_json: bool) -> None:
+    """Run the real-time assessment scenario of CONFIG (default: the packaged paper scenario).
+
+    Simulates the damaged vehicle at 1 kHz in C++ (truth, PD control, fault EKF, rotor health,
+    rho_hat, capability P), writes the time series to an HDF5 file and prints the summary:
+    fault onset, first P = 0, first altitude error > 1 m, the lead time between them, the
+    k_hat RMS error and the crash time (if any).
+    """
+    from quadcap import scenario
+
+    path = resolve_config(config)
+    cfg = load_config(path)
+    run = scenario.simulate(cfg, seed)
+    out = Path(output) if output else Path.cwd() / (Path(path).stem + ".h5")
+    scenario.write_results(run, out, cfg.text)
+    if as_json:
+        click.echo(json.dumps({**run.summary, "output": str(out)}))
+        return
+    click.echo(scenario.format_summary(run.summary))
+    click.echo(f"wrote {out}")
+
+
+@main.command()
+@click.argument("results", type=click.Path(exists=True, dir_okay=False))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Image file (default: RESULTS with the suffix .png).",
+)
+def plot(results: str, output: str | None) -> None:
+    """Plot RESULTS (from `quadcap simulate`): the paper's figures 3 and 4 in one image."""
+    from quadcap.plotting import plot_results
+
+    out = Path(output) if output else Path(results).with_suffix(".png")
+    click.echo(f"wrote {plot_results(results, out)}")

@@ -129,6 +129,8 @@ def _fault(section: Section, rotors: int) -> Fault:
             f"{section.path}: expected exactly one schedule of step, ramp, points, got {which}"
         )
     kind = given[0]
+    times: tuple[float, ...]
+    health: tuple[float, ...]
     if kind == "step":
         s = section.section("step")
         at = s.number("at", minimum=0.0)
@@ -147,7 +149,8 @@ def _fault(section: Section, rotors: int) -> Fault:
         points = section.raw("points")
         if not isinstance(points, list) or not points:
             raise ConfigError(f"{path}: expected a list of [t, k] pairs, got {points!r}")
-        ts, ks = [], []
+        ts: list[float] = []
+        ks: list[float] = []
         for i, p in enumerate(points):
             if not isinstance(p, (list, tuple)) or len(p) != 2:
                 raise ConfigError(f"{path}[{i}]: expected a pair [t, k], got {p!r}")
@@ -466,8 +469,9 @@ def write_results(run: Run, path: str | Path, config_text: str) -> None:
     )
     with results_file(path, config_text=config_text, seed=run.seed) as f:
         write_series(f, "time", np.asarray(r.time), "s")
-        truth, est, cmd, asm = (f.create_group(g) for g in ("truth", "estimate", "command",
-                                                            "assessment"))
+        truth, est, cmd, asm = (
+            f.create_group(g) for g in ("truth", "estimate", "command", "assessment")
+        )
         ds = write_series(truth, "x", np.asarray(r.x), ", ".join(STATE_UNITS))
         ds.attrs["columns"] = ", ".join(STATES)
         write_series(truth, "k", np.asarray(r.k), "1 (rotor health, 1 = healthy)")

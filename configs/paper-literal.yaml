@@ -1,0 +1,71 @@
+# The paper's scenario with the paper's filter tuning read literally (per-step variances), for
+# comparison with configs/paper.yaml, whose filter is tuned consistently with the physical truth
+# noise. The truth (airframe, controller, noise, faults) is the same as in paper.yaml: only the
+# estimator differs, so the difference in k_hat tracking is the tuning's alone.
+# The paper's quadrotor (Liu, Zhao, Yang, Quan, Cai, CCC 2014; SPEC section 2): "+" layout,
+# reactive torque/thrust ratio k_mu = 1 (the paper's "eta"), thrust 0..6 N per rotor.
+airframe:
+  name: paper-quadrotor
+  mass: 1.535          # kg
+  gravity: 9.8         # m/s^2
+  inertia: [0.0411, 0.0478, 0.0599]   # kg m^2 (J_x, J_y, J_z)
+  rotor_defaults: {arm: 0.28, k_mu: 1.0, f_min: 0.0, f_max: 6.0}
+  rotors:              # angle in degrees from body x towards y; spin = sign of yaw torque
+    - {angle: 0, spin: -1}
+    - {angle: 90, spin: 1}
+    - {angle: 180, spin: -1}
+    - {angle: 270, spin: 1}
+
+# ---------------------------------------------------------------- the paper's scenario (table 3)
+# As SPEC 7 reads it; truth noise in physical units as in paper.yaml.
+controller:
+  gains:               # [kp, kd] per channel, PD on the error (rate targets zero)
+    thrust: [10.0, 8.0]
+    roll: [5.0, 0.8]
+    pitch: [2.0, 0.8]
+    yaw: [2.0, 0.4]
+  reference: {h: 10.0, psi: initial}   # hover at h = 10 m, psi_ref = psi(0)
+
+sim:
+  dt: 0.001            # s, the paper's 1 ms step (truth: RK4, zero-order hold)
+  duration: 10.0       # s
+  seed: 2014           # default; --seed overrides
+  initial_state: {phi: 0.5, theta: 0.5, psi: 5.5053, h: 10.0, p: 0.0, q: 0.0, r: 0.0, v_h: 0.0}
+  crash: {attitude_limit: 80.0, ground: 0.0}   # deg on |phi|, |theta|; m on h
+
+truth_noise:
+  process_density: 0.01        # (rad/s)^2/s on p, q, r and (m/s)^2/s on v_h (per step: q dt)
+  measurement_variance: 0.001  # per sample: rad^2, m^2, (rad/s)^2, (m/s)^2
+
+estimator:
+  # The paper's table 3 taken literally: Q, R_d, R and P0 as per-step variances. With Q = 0.01
+  # per step on the rates, the fault's per-step effect (dt B d, about 0.02 d) drowns in the
+  # assumed process noise, and k_hat trails the ramp by more than a second (SPEC 5.1).
+  tuning: per_step
+  Q: 0.01
+  R_d: 0.001
+  R: 0.001
+  P0: 0.001
+  rotor_health: {guard: 0.05, tie_break: 0.01}
+
+faults:                # sigma = 0.0875 t (t from the start), from t = 1 s: a small jump, then a ramp
+  - rotor: 2           # k_2 = 1 - 0.7 sigma
+    points: [[1.0, 1.0], [1.0, 0.93875], [11.428571428571429, 0.3]]
+  - rotor: 3           # k_3 = 1 - 0.9 sigma
+    points: [[1.0, 1.0], [1.0, 0.92125], [11.428571428571429, 0.1]]
+
+assessment:
+  measure: acai
+  # rho_hat(tau), tau = prod k_i (paper eqs. 24-25), in the measure's units. A placeholder until
+  # `quadcap fit-rho` output replaces it: a one-off least-squares fit to 300 ACAI values with k
+  # uniform in [0.6, 1]^4 (seed 2014), negative margins clipped to 0; R^2 = 0.66 (a one-variable
+  # surrogate of a four-variable function; SPEC 6.1). The paper's own coefficients
+  # [-1.304, -9.793, 1.161, 0.9444] are for its recovery-degree rho_T with an unstated T.
+  rho_fit:
+    family: double_exponential
+    coefficients: [5.0294, 1.8054, -5.1382, 1.7156]
+  capability_from: exact   # P uses the exact margin of k_hat; the fit is recorded alongside
+  # Controller coefficient epsilon (paper eq. 19, 28): NOT measured yet. 0.5 is a placeholder in
+  # the middle of (0, 1], chosen so that the healthy hover (state error ~0.01) has P near 1; the
+  # epsilon issue (SPEC 6.2, Monte-Carlo of this PD controller) replaces it with a measured value.
+  epsilon: 0.5

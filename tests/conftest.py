@@ -1,0 +1,41 @@
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+from quadcap.config import packaged_config, parse_config, read_yaml
+
+
+@pytest.fixture(scope="session")
+def paper_data() -> dict:
+    """The packaged paper scenario as a mapping (copy it before changing it)."""
+    return read_yaml(packaged_config("paper.yaml"))
+
+
+@pytest.fixture
+def paper(paper_data):
+    """A function that builds a validated config from the paper scenario plus overrides."""
+
+    def make(**sections):
+        data = copy.deepcopy(paper_data)
+        for key, value in sections.items():
+            if isinstance(value, dict) and isinstance(data.get(key), dict):
+                data[key].update(value)
+            else:
+                data[key] = value
+        return parse_config(data)
+
+    return make
+
+
+@pytest.fixture
+def write_yaml(tmp_path: Path):
+    import yaml
+
+    def write(data: dict, name: str = "config.yaml") -> Path:
+        path = tmp_path / name
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        return path
+
+    return write

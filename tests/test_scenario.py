@@ -1,0 +1,335 @@
+"""The assessment scenario: config schema, fault tracking, the paper scenario, results files,
+crash handling and the `simulate` / `plot` commands."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from quadcap import _core
+from quadcap.cli import main
+from quadcap.config import ConfigError, load_config, packaged_config, parse_config
+from quadcap.scenario import Fault, simulate, write_results
+
+# ---------------------------------------------------------------- schema
+
+
+@pytest.mark.parametrize(
+    ("faults", "message"),
+    [
+        ([{"rotor": 5, "step": {"at": 1.0, "to": 0.5}}], r"faults\[0\]\.rotor: no such rotor"),
+        ([{"rotor": 0, "step": {"at": 1.0, "to": 0.5}}], r"faults\[0\]\.rotor: no such rotor"),
+        ([{"rotor": 1.5, "step": {"at": 1.0, "to": 0.5}}], r"faults\[0\]\.rotor: expected a whole"),
+        ([{"rotor": 1, "step": {"at": 1.0, "to": 1.2}}], r"faults\[0\]\.step\.to: .*<= 1"),
+        ([{"rotor": 1, "step": {"at": 1.0, "to": -0.1}}], r"faults\[0\]\.step\.to: .*>= 0"),
+        ([{"rotor": 1, "ramp": {"start": 1.0, "rate": 0.1, "floor": 2}}], r"ramp\.floor"),
+        ([{"rotor": 1, "ramp": {"start": 1.0, "rate": 0.0}}], r"ramp\.rate: expected a number > 0"),
+        ([{"rotor": 1, "points": [[0, 1], [1, 1.5]]}], r"points\[1\]\[1\]: .*<= 1"),
+        ([{"rotor": 1, "points": [[2, 1], [1, 0.5]]}], r"points\[1\]\[0\]: times must not"),
+        ([{"rotor": 1, "points": [[2, 1, 3]]}], r"points\[0\]: expected a pair"),
+        (
+            [{"rotor": 1, "step": {"at": 1, "to": 0.5}, "ramp": {"start": 1, "rate": 0.1}}],
+            r"faults\[0\]: expected exactly one schedule of step, ramp, points, got step, ramp",
+        ),
+        ([{"rotor": 1}], r"faults\[0\]: expected exactly one schedule .* got none"),
+        ([{"rotor": 1, "stepp": {"at": 1}}], r"faults\[0\]: expected exactly one"),
+        (
+            [{"rotor": 1, "step": {"at": 1, "to": 0.5}}, {"rotor": 1, "step": {"at": 2, "to": 0}}],
+            r"faults\[1\]\.rotor: rotor 1 already has a fault",
+        ),
+        ([{"rotor": 1, "step": {"at": 1, "to": 0.5, "by": 2}}], r"faults\[0\]\.step\.by: unknown"),
+    ],
+)
+def test_bad_faults_name_the_key(paper, faults, message):
+    with pytest.raises(ConfigError, match=message):
+        paper(faults=faults)
+
+
+@pytest.mark.parametrize(
+    ("sim", "message"),
+    [
+        ({"dt": 0.0}, r"sim\.dt: expected a number > 0"),
+        ({"dt": -0.001}, r"sim\.dt: expected a number > 0"),
+        ({"duration": 0}, r"sim\.duration: expected a number > 0"),
+        ({"duration": -1.0}, r"sim\.duration: expected a number > 0"),
+        ({"duration": 0.0005}, r"sim\.duration: expected at least one step"),
+        ({"seed": -1}, r"sim\.seed: expected a number >= 0"),
+        ({"seed": "abc"}, r"sim\.seed: expected a number"),
+        ({"initial_state": {"phi": 0.1, "x": 2}}, r"sim\.initial_state\.x: unknown key"),
+    ],
+)
+def test_bad_sim_values_name_the_key(paper, sim, message):
+    with pytest.raises(ConfigError, match=message):
+        paper(sim=sim)
+
+
+def test_other_bad_sections(paper):
+    with pytest.raises(ConfigError, match=r"estimator\.R: expected a number or a list of 8"):
+        paper(estimator={"R": [0.1, 0.2]})
+    with pytest.raises(ConfigError, match=r"estimator\.tuning: expected one of spectral"):
+        paper(estimator={"tuning": "continuous"})
+    with pytest.raises(ConfigError, match=r"rho_fit\.coefficients: expected a list of 4"):
+        paper(assessment={"rho_fit": {"family": "double_exponential", "coefficients": [1, 2]}})
+    with pytest.raises(ConfigError, match=r"assessment\.epsilon: expected a number > 0"):
+        paper(assessment={"epsilon": 0})
+    with pytest.raises(ConfigError, match=r"controller\.gains\.roll: expected a list of 2"):
+        paper(controller={"gains": {"thrust": [1, 1], "roll": [1], "pitch": [1, 1], "yaw": [1, 1]}})
+    with pytest.raises(ConfigError, match=r"assessment: missing"):
+        parse_config({k: v for k, v in _paper_data().items() if k != "assessment"})
+
+
+def _paper_data():
+    from quadcap.config import read_yaml
+
+    return read_yaml(packaged_config("paper.yaml"))
+
+
+def test_airframe_only_config_still_loads(write_yaml):
+    path = write_yaml({"airframe": _paper_data()["airframe"]})
+    config = load_config(path)
+    assert config.scenario is None
+    result = CliRunner().invoke(main, ["acai", str(path)])
+    assert result.exit_code == 0, result.output
+    result = CliRunner().invoke(main, ["simulate", str(path)])
+    assert result.exit_code == 2
+    assert "no scenario" in result.output
+
+
+def test_schedules_as_knots():
+    step = Fault(1, (1.0, 1.0), (1.0, 0.5))
+    assert step.at(np.array([0.0, 0.999, 1.0, 5.0])).tolist() == [1.0, 1.0, 0.5, 0.5]
+    held = Fault(1, (1.0, 2.0), (0.8, 0.4))  # held outside the knots
+    np.testing.assert_allclose(held.at(np.array([0.0, 1.5, 3.0])), [0.8, 0.6, 0.4])
+    for f in (step, held):
+        c = _core.HealthSchedule(list(f.times), list(f.health))
+        for t in (0.0, 0.5, 1.0, 1.25, 2.0, 9.0):
+            assert c.at(t) == pytest.approx(float(f.at(np.array(t))), abs=1e-15)
+
+
+def test_ramp_and_step_become_knots(paper):
+    s = paper(
+        faults=[
+            {"rotor": 1, "ramp": {"start": 1.0, "rate": 0.2, "floor": 0.5}},
+            {"rotor": 4, "step": {"at": 2.0, "to": 0.3}},
+        ]
+    ).scenario
+    ramp, step = s.faults
+    np.testing.assert_allclose(ramp.at(np.array([0.5, 1.0, 2.0, 3.5, 9.0])), [1, 1, 0.8, 0.5, 0.5])
+    assert step.at(np.array(2.0)) == 0.3 and s.onset == 1.0
+
+
+# ---------------------------------------------------------------- tracking
+
+
+HOVER = {"phi": 0.0, "theta": 0.0, "psi": 0.0, "h": 10.0}
+
+
+@pytest.mark.parametrize("rotor", [1, 2, 3, 4])
+@pytest.mark.parametrize(
+    "schedule",
+    [{"step": {"at": 0.5, "to": 0.8}}, {"ramp": {"start": 0.5, "rate": 0.1, "floor": 0.75}}],
+    ids=["step", "ramp"],
+)
+def test_rotor_health_converges(paper, rotor, schedule):
+    config = paper(
+        sim={"duration": 3.5, "initial_state": HOVER}, faults=[{"rotor": rotor, **schedule}]
+    )
+    r = simulate(config, seed=rotor).result
+    late = np.asarray(r.time) >= 3.0
+    err = np.abs(np.asarray(r.k_hat)[late] - np.asarray(r.k)[late]).mean(axis=0)
+    assert np.all(err < 0.03), err
+
+
+# ---------------------------------------------------------------- the paper scenario
+
+
+@pytest.fixture(scope="module")
+def paper_run():
+    return simulate(load_config(packaged_config("paper.yaml")))
+
+
+def test_paper_hover_holds_before_onset(paper_run):
+    r, s = paper_run.result, paper_run.scenario
+    t, x = np.asarray(r.time), np.asarray(r.x)
+    before = (t >= 0.8) & (t < s.onset)
+    assert np.abs(x[before, :2]).max() < 0.1  # attitude back near level from 0.5 rad
+    assert np.abs(x[before, 3] - s.h_ref).max() < 0.1
+    assert np.abs(x[before, 2] - s.psi_ref).max() < 0.05
+
+
+def test_paper_p_reaches_zero_before_altitude_error(paper_run):
+    s = paper_run.summary
+    assert s["fault_onset"] == 1.0
+    assert s["p_zero_time"] is not None and s["altitude_error_time"] is not None
+    assert s["fault_onset"] < s["p_zero_time"] < s["altitude_error_time"]
+    assert s["lead_time"] > 0.5
+    p = np.asarray(paper_run.result.capability)
+    t = np.asarray(paper_run.result.time)
+    assert p[(t > 1.0) & (t < 1.2)].mean() > 0.5  # capability present right after the onset
+
+
+def test_paper_k_hat_accuracy_target(paper_run):
+    """k_hat_2, k_hat_3 RMS error from onset + 0.5 s to the time P reaches 0: <= 0.03."""
+    rms = paper_run.summary["k_hat_rms"]
+    assert rms[1] <= 0.03 and rms[2] <= 0.03, rms
+
+
+def test_paper_literal_tuning_lags():
+    run = simulate(load_config(packaged_config("paper-literal.yaml")))
+    r = run.result
+    t = np.asarray(r.time)
+    sel = (t > 2.0) & (t < 4.0)
+    lag = (np.asarray(r.k_hat)[sel] - np.asarray(r.k)[sel]).mean(axis=0)
+    assert lag[1] > 0.05 and lag[2] > 0.05  # k_hat too high: it trails the ramp
+
+
+# ---------------------------------------------------------------- results files
+
+
+def _contents(path):
+    out = {}
+    with h5py.File(path) as f:
+        out["attrs"] = {k: v for k, v in f.attrs.items() if k != "created"}
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                out[name] = (obj[()].tobytes(), dict(obj.attrs))
+            else:
+                out[name] = dict(obj.attrs)
+
+        f.visititems(visit)
+    return out
+
+
+def test_same_seed_same_file(tmp_path, paper):
+    config = paper(sim={"duration": 2.0})
+    for name, seed in (("a.h5", 7), ("b.h5", 7), ("c.h5", 8)):
+        write_results(simulate(config, seed), tmp_path / name, config.text)
+    a, b, c = (_contents(tmp_path / n) for n in ("a.h5", "b.h5", "c.h5"))
+    assert a.keys() == b.keys() and all(
+        a[k] == b[k] if k != "attrs" else _same_attrs(a[k], b[k]) for k in a
+    )
+    assert a["estimate/x"] != c["estimate/x"]
+
+
+def _same_attrs(x, y):
+    return x.keys() == y.keys() and all(np.array_equal(x[k], y[k]) for k in x)
+
+
+def test_results_file_layout(tmp_path, paper):
+    config = paper(sim={"duration": 1.0})
+    run = simulate(config, seed=5)
+    write_results(run, tmp_path / "r.h5", config.text)
+    with h5py.File(tmp_path / "r.h5") as f:
+        n = len(f["time"])
+        assert n == 1000
+        for name, cols in (
+            ("truth/x", 8),
+            ("truth/k", 4),
+            ("estimate/x", 8),
+            ("estimate/d", 4),
+            ("estimate/k", 4),
+            ("command/f", 4),
+        ):
+            assert f[name].shape == (n, cols), name
+            assert f[name].attrs["units"]
+        for name in (
+            "assessment/P",
+            "assessment/rho_hat_fit",
+            "assessment/rho_hat_exact",
+            "assessment/rho_true",
+            "time",
+        ):
+            assert f[name].shape == (n,) and f[name].attrs["units"]
+        assert f.attrs["seed"] == 5
+        assert "quadcap_version" in f.attrs
+        assert parse_config(__import__("yaml").safe_load(f.attrs["config"])).scenario is not None
+        assert "crash_time" not in f.attrs
+
+
+def test_crash_is_a_result_and_the_file_is_complete(tmp_path, paper):
+    config = paper(
+        sim={"duration": 8.0, "initial_state": HOVER},
+        faults=[{"rotor": 1, "step": {"at": 0.5, "to": 0.0}}],
+    )
+    run = simulate(config, seed=1)
+    crash = run.summary["crash_time"]
+    assert crash is not None and 0.5 < crash < 8.0
+    assert run.summary["crash_reason"] in ("attitude beyond limit", "ground")
+    write_results(run, tmp_path / "crash.h5", config.text)
+    with h5py.File(tmp_path / "crash.h5") as f:
+        assert f.attrs["crash_time"] == crash
+        n = len(f["time"])
+        assert f["time"][-1] == pytest.approx(crash - 0.001)
+        for name in ("truth/x", "estimate/x", "estimate/k", "assessment/P"):
+            assert len(f[name]) == n and np.isfinite(f[name][()]).all()
+
+
+# ---------------------------------------------------------------- command line
+
+
+def test_simulate_default_writes_in_the_working_directory():
+    runner = CliRunner()
+    with runner.isolated_filesystem():  # the working directory is a fresh temporary one
+        result = runner.invoke(main, ["simulate"])
+        assert result.exit_code == 0, result.output
+        assert "seed 2014" in result.output and "P first reaches 0" in result.output
+        assert "lead time" in result.output and "wrote" in result.output
+        with h5py.File("paper.h5") as f:
+            assert f.attrs["seed"] == 2014
+        plot = runner.invoke(main, ["plot", "paper.h5", "-o", "fig.png"])
+        assert plot.exit_code == 0, plot.output
+        with open("fig.png", "rb") as fig:
+            assert fig.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_simulate_json_output_and_seed(tmp_path):
+    out = tmp_path / "run.h5"
+    result = CliRunner().invoke(main, ["simulate", "--json", "--seed", "42", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.output)
+    assert summary["seed"] == 42 and summary["output"] == str(out)
+    assert set(summary) >= {
+        "fault_onset",
+        "p_zero_time",
+        "altitude_error_time",
+        "lead_time",
+        "k_hat_rms",
+        "crash_time",
+    }
+    with h5py.File(out) as f:
+        assert f.attrs["seed"] == 42
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["simulate", "missing.yaml"], "cannot read"),
+        (["simulate", "--seed", "-3"], "seed"),
+        (["plot", "nothing.h5"], "nothing.h5"),
+    ],
+)
+def test_cli_errors_are_one_line(args, message):
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 2
+    assert message in result.output and len(result.output.strip().splitlines()) == 1
+
+
+def test_cli_bad_fault_names_the_key(write_yaml):
+    data = _paper_data()
+    data["faults"] = [{"rotor": 7, "ramp": {"start": 1.0, "rate": 0.1}}]
+    result = CliRunner().invoke(main, ["simulate", str(write_yaml(data))])
+    assert result.exit_code == 2
+    assert result.output.startswith("quadcap: error: faults[0].rotor: no such rotor")
+    assert len(result.output.strip().splitlines()) == 1
+
+
+def test_plot_rejects_a_file_that_is_not_results(tmp_path):
+    path = tmp_path / "other.h5"
+    with h5py.File(path, "w") as f:
+        f["x"] = [1, 2]
+    result = CliRunner().invoke(main, ["plot", str(path)])
+    assert result.exit_code == 2 and "not a quadcap simulate results file" in result.output
