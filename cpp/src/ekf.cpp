@@ -1,5 +1,7 @@
 #include "quadcap/ekf.hpp"
 
+#include <array>
+
 namespace quadcap {
 
 FaultEkf::FaultEkf(const RigidBody& body, const EkfTuning& tuning, double dt)
@@ -16,33 +18,59 @@ void FaultEkf::reset(const State& x0) {
     p_ = p0_diag_.asDiagonal();
 }
 
+namespace {
+
+// Nonzero pattern of the augmented continuous Jacobian G (F = I + dt G): the kinematic and
+// gyroscopic terms of df/dx, the x-dependence of the thrust term, and -B(x) coupling d into
+// p', q', r', v_h'. Every other entry of G is zero for every state.
+constexpr int kJacobianNonzeros = 25;
+constexpr std::array<std::array<int, 2>, kJacobianNonzeros> kPattern{{
+    {0, 0}, {0, 1}, {0, 4}, {0, 5}, {0, 6},  // phi'
+    {1, 0}, {1, 5}, {1, 6},                  // theta'
+    {2, 0}, {2, 1}, {2, 5}, {2, 6},          // psi'
+    {3, 7},                                  // h'
+    {4, 5}, {4, 6}, {5, 4}, {5, 6}, {6, 4}, {6, 5},  // p', q', r' (gyroscopic)
+    {7, 0}, {7, 1},                          // v_h' (tilt)
+    {4, 9}, {5, 10}, {6, 11}, {7, 8},        // -B(x): d_L, d_M, d_N, d_T
+}};
+
+}  // namespace
+
 void FaultEkf::predict(const Control& u_c) {
     const State x = x_.head<8>();
     const Control u = u_c - x_.tail<4>();  // u = u_c - d (paper eq. 13)
     const StateJacobian a = state_jacobian(body_, x, u);
+    std::array<double, kJacobianNonzeros> g{};
+    for (int n = 0; n < kJacobianNonzeros - 4; ++n) g[n] = a(kPattern[n][0], kPattern[n][1]);
+    g[21] = -1.0 / body_.inertia(0);
+    g[22] = -1.0 / body_.inertia(1);
+    g[23] = -1.0 / body_.inertia(2);
+    g[24] = -std::cos(x(0)) * std::cos(x(1)) / body_.mass;
 
-    // F = I + dt [[A, -B(x)], [0, 0]]; B(x) maps d into p', q', r', v_h'.
-    Covariance f = Covariance::Identity();
-    f.topLeftCorner<8, 8>() += dt_ * a;
-    const double tilt = std::cos(x(0)) * std::cos(x(1));
-    f(4, 9) = -dt_ / body_.inertia(0);
-    f(5, 10) = -dt_ / body_.inertia(1);
-    f(6, 11) = -dt_ / body_.inertia(2);
-    f(7, 8) = -dt_ * tilt / body_.mass;
+    // F P F^T = M + dt M G^T with M = P + dt G P, and G P = (P G^T)^T as P is symmetric; the
+    // sparse products work on contiguous columns.
+    Covariance pg = Covariance::Zero();
+    for (int n = 0; n < kJacobianNonzeros; ++n) pg.col(kPattern[n][0]) += g[n] * p_.col(kPattern[n][1]);
+    const Covariance mm = p_ + dt_ * pg.transpose();
+    Covariance mg = Covariance::Zero();
+    for (int n = 0; n < kJacobianNonzeros; ++n) mg.col(kPattern[n][0]) += g[n] * mm.col(kPattern[n][1]);
+    p_ = mm + dt_ * mg;
+    p_.diagonal() += q_diag_;
 
     x_.head<8>() += dt_ * state_derivative(body_, x, u);
-    p_ = (f * p_ * f.transpose()).eval();
-    p_.diagonal() += q_diag_;
 }
 
 void FaultEkf::update(const Measurement& y) {
-    Eigen::Matrix<double, 8, 8> s = p_.topLeftCorner<8, 8>();
-    s.diagonal() += r_diag_;
-    const Eigen::LLT<Eigen::Matrix<double, 8, 8>> llt(s);
-    // Gain K = P H^T S^-1 = P[:, :8] S^-1, computed as (S^-1 P[:8, :])^T (S and P symmetric).
-    const Eigen::Matrix<double, 12, 8> gain = llt.solve(p_.topRows<8>()).transpose();
-    x_ += gain * (y - x_.head<8>());
-    p_ -= (gain * p_.topRows<8>()).eval();
+    // H = [I 0] and R diagonal: the eight measurements are independent scalars, and processing
+    // them one after another gives the batch update of table 1 (lines 3-5) exactly, with no
+    // matrix inverse: for state i, K = P e_i / (P_ii + R_i), X += K (y_i - x_i), P -= K P_i.
+    for (int i = 0; i < 8; ++i) {
+        const Augmented column = p_.col(i);
+        const double innovation_variance = column(i) + r_diag_(i);
+        const Augmented gain = column / innovation_variance;
+        x_ += gain * (y(i) - x_(i));
+        p_.noalias() -= gain * column.transpose();
+    }
     p_ = (0.5 * (p_ + p_.transpose())).eval();
 }
 

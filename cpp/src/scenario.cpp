@@ -134,7 +134,7 @@ int ScenarioSpec::steps() const { return static_cast<int>(std::llround(duration 
 void ScenarioSpec::validate() const {
     const auto m = B_f.cols();
     if (B_f.rows() != 4) throw std::invalid_argument("B_f: expected 4 rows [T, L, M, N]");
-    if (m < 4 || m > kMaxRotors)
+    if (m < 4 || m > kLoopMaxRotors)
         throw std::invalid_argument("B_f: expected 4 to 16 rotors (columns)");
     if (f_min.size() != m || f_max.size() != m)
         throw std::invalid_argument("f_min, f_max: expected one entry per rotor");

@@ -8,7 +8,7 @@
 
 namespace quadcap {
 
-using Allocation = Eigen::Matrix<double, Eigen::Dynamic, 4, 0, kMaxRotors, 4>;  // m x 4
+using Allocation = Eigen::Matrix<double, Eigen::Dynamic, 4, 0, kLoopMaxRotors, 4>;  // m x 4
 
 struct PdGains {
     // Channel order [thrust, roll, pitch, yaw] (the virtual-control order).

@@ -16,9 +16,9 @@ using Control = Eigen::Matrix<double, 4, 1>;
 using StateJacobian = Eigen::Matrix<double, 8, 8>;
 
 // The largest rotor count the scenario loop sizes its buffers for (max-size Eigen types).
-constexpr int kMaxRotors = 16;
-using RotorVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxRotors, 1>;
-using Effectiveness = Eigen::Matrix<double, 4, Eigen::Dynamic, 0, 4, kMaxRotors>;  // B_f
+constexpr int kLoopMaxRotors = 16;
+using RotorVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kLoopMaxRotors, 1>;
+using Effectiveness = Eigen::Matrix<double, 4, Eigen::Dynamic, 0, 4, kLoopMaxRotors>;  // B_f
 
 struct RigidBody {
     double mass = 1.0;     // kg
@@ -29,7 +29,8 @@ struct RigidBody {
 // x' = G(x) + B(x) u (SPEC 3).
 inline State state_derivative(const RigidBody& body, const State& x, const Control& u) {
     const double sphi = std::sin(x(0)), cphi = std::cos(x(0));
-    const double ctheta = std::cos(x(1)), ttheta = std::tan(x(1));
+    const double stheta = std::sin(x(1)), ctheta = std::cos(x(1));
+    const double ttheta = stheta / ctheta;
     const double p = x(4), q = x(5), r = x(6);
     const double jx = body.inertia(0), jy = body.inertia(1), jz = body.inertia(2);
     const double s = q * sphi + r * cphi;
