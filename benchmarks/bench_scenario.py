@@ -125,10 +125,14 @@ def main() -> None:
 
     print(f"config: {args.config}  ({steps} steps of {s.dt * 1e3:g} ms, {af.rotor_count} rotors)")
     print(f"C++ loop, whole scenario:   {cpp * 1e3:8.2f} ms   ({cpp_step * 1e6:6.3f} us/step)")
-    print(f"NumPy reference loop:       {numpy_step * 1e6:8.1f} us/step  "
-          f"-> C++ is {numpy_step / cpp_step:7.0f}x faster")
-    print(f"filterpy EKF loop:          {filterpy_step * 1e6:8.1f} us/step  "
-          f"-> C++ is {filterpy_step / cpp_step:7.0f}x faster")
+    print(
+        f"NumPy reference loop:       {numpy_step * 1e6:8.1f} us/step  "
+        f"-> C++ is {numpy_step / cpp_step:7.0f}x faster"
+    )
+    print(
+        f"filterpy EKF loop:          {filterpy_step * 1e6:8.1f} us/step  "
+        f"-> C++ is {filterpy_step / cpp_step:7.0f}x faster"
+    )
     print("per-step split (C++, profiled run, ns):")
     parts = ("dynamics", "ekf", "rotor_health", "capability", "margin", "truth_margin")
     total = sum(getattr(profile, p) for p in parts)

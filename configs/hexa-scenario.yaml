@@ -1,8 +1,8 @@
 # A hexacopter assessment scenario: the Du PNPNPN hexacopter (Du, Quan, Yang, Cai, JGCD 2015;
 # SPEC 2) under the paper's PD controller and noise, with rotor 1 wearing out from t = 1 s.
 # For more than four rotors k_hat comes from a bounded least-squares fit with a tie-breaker
-# (README, Method notes). PNPNPN cannot hover with a rotor failed (ACAI <= 0 at k_1 = 0), so
-# the margin falls to zero well before k_1 does.
+# (README, Method notes). PNPNPN cannot hover with a rotor failed: its ACAI falls with k_1 and
+# reaches 0 only at k_1 = 0, while the PD controller's pitch error grows (P reaches 0 first).
 airframe:
   name: hexa-pnpnpn
   mass: 1.535          # kg

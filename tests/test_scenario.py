@@ -195,10 +195,8 @@ def _contents(path):
         out["attrs"] = {k: v for k, v in f.attrs.items() if k != "created"}
 
         def visit(name, obj):
-            if isinstance(obj, h5py.Dataset):
-                out[name] = (obj[()].tobytes(), dict(obj.attrs))
-            else:
-                out[name] = dict(obj.attrs)
+            attrs = {k: np.asarray(v).tolist() for k, v in obj.attrs.items()}
+            out[name] = (obj[()].tobytes(), attrs) if isinstance(obj, h5py.Dataset) else attrs
 
         f.visititems(visit)
     return out
@@ -333,3 +331,48 @@ def test_plot_rejects_a_file_that_is_not_results(tmp_path):
         f["x"] = [1, 2]
     result = CliRunner().invoke(main, ["plot", str(path)])
     assert result.exit_code == 2 and "not a quadcap simulate results file" in result.output
+
+
+# ---------------------------------------------------------------- rho_hat from a fit-rho file
+
+
+def _fit_file(path, measure="acai", family="double_exponential", coefficients=(1.0, 0.5, 0.1, 0.2)):
+    with h5py.File(path, "w") as f:
+        f.create_group("settings").attrs["measure"] = measure
+        f.create_dataset(f"fits/{family}/coefficients", data=np.array(coefficients))
+
+
+def test_rho_fit_from_a_fit_file(tmp_path, write_yaml):
+    _fit_file(tmp_path / "fit.h5")
+    data = _paper_data()
+    data["assessment"]["rho_fit"] = {"file": "fit.h5", "family": "double_exponential"}
+    config = load_config(write_yaml(data))  # relative to the config's directory
+    np.testing.assert_array_equal(config.scenario.fit_coefficients, [1.0, 0.5, 0.1, 0.2])
+    run = simulate(config, seed=1)
+    tau = np.prod(np.asarray(run.result.k_hat), axis=1)
+    np.testing.assert_allclose(
+        np.asarray(run.result.rho_fit), np.exp(0.5 * tau) + 0.1 * np.exp(0.2 * tau), rtol=1e-12
+    )
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "rho_fit", "message"),
+    [
+        ({"measure": "recovery"}, {"family": "double_exponential"}, "fits the recovery measure"),
+        ({}, {"family": "quadratic"}, "has no fits/quadratic/coefficients"),
+        ({"coefficients": (np.nan, 1, 1, 1)}, {"family": "double_exponential"}, "failed"),
+    ],
+)
+def test_bad_fit_files(tmp_path, write_yaml, kwargs, rho_fit, message):
+    _fit_file(tmp_path / "fit.h5", **kwargs)
+    data = _paper_data()
+    data["assessment"]["rho_fit"] = {"file": "fit.h5", **rho_fit}
+    with pytest.raises(ConfigError, match=r"assessment\.rho_fit\.file: .*" + message):
+        load_config(write_yaml(data))
+
+
+def test_missing_fit_file(write_yaml):
+    data = _paper_data()
+    data["assessment"]["rho_fit"] = {"file": "nowhere.h5", "family": "quadratic"}
+    with pytest.raises(ConfigError, match=r"assessment\.rho_fit\.file: cannot read"):
+        load_config(write_yaml(data))

@@ -293,18 +293,20 @@ class Config:
     scenario: Scenario | None = None
 
 
-def parse_config(data: dict[str, Any]) -> Config:
+def parse_config(data: dict[str, Any], base: str | Path | None = None) -> Config:
+    """Validates a config mapping; relative file paths in it are taken from `base` (the config
+    file's directory; default: the working directory)."""
     from quadcap.scenario import parse_scenario
 
     top = Section(data, "")
     airframe = parse_airframe(top.section("airframe"))
     scenario = None
     if any(top.has(key) for key in SCENARIO_SECTIONS):
-        scenario = parse_scenario(top, airframe)
+        scenario = parse_scenario(top, airframe, Path(base) if base is not None else Path.cwd())
     top.done()
     return Config(airframe=airframe, text=yaml.safe_dump(data, sort_keys=False), scenario=scenario)
 
 
 def load_config(path: str | Path) -> Config:
     """Reads and validates a YAML config; ConfigError (one line, naming the key) if it is bad."""
-    return parse_config(read_yaml(path))
+    return parse_config(read_yaml(path), Path(path).parent)

@@ -78,11 +78,11 @@ def plot_results(results: str | Path, output: str | Path) -> Path:
     ax_p.set_ylim(-0.05, 1.05)
     _events(ax_p, summary)
     ax_p.legend(loc="upper right", fontsize=8)
-    ax_rho.plot(t, rho_true, color="black", linewidth=1.2, label=r"$\rho$(k) true")
-    ax_rho.plot(t, rho_exact, color="tab:green", linewidth=0.9, label=r"$\hat\rho$ exact")
     ax_rho.plot(
         t, rho_fit, color="tab:olive", linewidth=0.9, linestyle="--", label=r"$\hat\rho$ fit"
     )
+    ax_rho.plot(t, rho_exact, color="tab:green", linewidth=0.9, label=r"$\hat\rho$ exact")
+    ax_rho.plot(t, rho_true, color="black", linewidth=1.2, label=r"$\rho$(k) true")
     ax_rho.axhline(0.0, color="0.6", linewidth=0.6)
     ax_rho.set_ylabel(f"{measure} margin")
     ax_rho.legend(loc="upper right", fontsize=8, title=str(rho_units)[:40], title_fontsize=7)

@@ -86,6 +86,7 @@ class Scenario:
     intervals: int | None  # N (recovery measure)
     fit_family: str
     fit_coefficients: np.ndarray
+    fit_source: str  # "config" or the fit-rho file the coefficients came from
     capability_from: str  # "exact" or "fit"
     epsilon: float
 
@@ -164,9 +165,44 @@ def _fault(section: Section, rotors: int) -> Fault:
     return Fault(int(rotor), tuple(float(t) for t in times), tuple(float(k) for k in health))
 
 
-def parse_scenario(top: Section, airframe: Airframe) -> Scenario:
+def _fit_from_file(fit: Section, base: Path, measure: str, horizon, intervals) -> tuple:
+    """(family, coefficients, source) from a `quadcap fit-rho` results file."""
+    import h5py
+
+    path_key = fit.key_path("file")
+    name = fit.raw("file")
+    if not isinstance(name, str):
+        raise ConfigError(f"{path_key}: expected a file name, got {name!r}")
+    path = Path(name) if Path(name).is_absolute() else base / name
+    family = fit.string("family", choices=tuple(FIT_FAMILIES))
+    try:
+        with h5py.File(path, "r") as f:
+            settings = dict(f["settings"].attrs) if "settings" in f else {}
+            key = f"fits/{family}/coefficients"
+            if key not in f:
+                raise ConfigError(f"{path_key}: {path} has no {key} (not a fit-rho file?)")
+            coefficients = np.asarray(f[key][()], dtype=float).ravel()
+    except OSError as exc:
+        raise ConfigError(f"{path_key}: cannot read {path} ({exc})") from None
+    if len(coefficients) != FIT_FAMILIES[family] or not np.all(np.isfinite(coefficients)):
+        raise ConfigError(f"{path_key}: the {family} fit in {path} is missing or failed")
+    their = settings.get("measure")
+    if their is not None and str(their) != measure:
+        raise ConfigError(
+            f"{path_key}: {path} fits the {their} measure, the assessment uses {measure}"
+        )
+    if measure == "recovery" and "horizon_s" in settings:
+        if not (np.isclose(settings["horizon_s"], horizon) and int(settings["steps"]) == intervals):
+            raise ConfigError(
+                f"{path_key}: {path} was fitted for T = {settings['horizon_s']}, "
+                f"N = {settings['steps']}; the assessment uses T = {horizon}, N = {intervals}"
+            )
+    return family, coefficients, str(path)
+
+
+def parse_scenario(top: Section, airframe: Airframe, base: Path | None = None) -> Scenario:
     """Reads the scenario sections (controller, sim, truth_noise, estimator, faults, assessment)
-    of a config whose airframe is already parsed."""
+    of a config whose airframe is already parsed; `base` resolves relative file names."""
     m = airframe.rotor_count
     if not 4 <= m <= 16:
         raise ConfigError(f"airframe.rotors: the scenario needs 4 to 16 rotors, got {m}")
@@ -239,8 +275,14 @@ def parse_scenario(top: Section, airframe: Airframe) -> Scenario:
         horizon = asm.number("T", positive=True)
         intervals = int(asm.number("N", integer=True, minimum=1))
     fit = asm.section("rho_fit")
-    family = fit.string("family", choices=tuple(FIT_FAMILIES))
-    coefficients = fit.numbers("coefficients", length=FIT_FAMILIES[family])
+    if fit.has("file"):
+        family, coefficients, fit_source = _fit_from_file(
+            fit, base or Path.cwd(), measure, horizon, intervals
+        )
+    else:
+        family = fit.string("family", choices=tuple(FIT_FAMILIES))
+        coefficients = fit.numbers("coefficients", length=FIT_FAMILIES[family])
+        fit_source = "config"
     fit.done()
     capability_from = asm.string("capability_from", "exact", choices=("exact", "fit"))
     epsilon = asm.number("epsilon", positive=True, maximum=1.0)
@@ -271,6 +313,7 @@ def parse_scenario(top: Section, airframe: Airframe) -> Scenario:
         intervals=intervals,
         fit_family=family,
         fit_coefficients=coefficients,
+        fit_source=fit_source,
         capability_from=capability_from,
         epsilon=epsilon,
     )
@@ -482,7 +525,10 @@ def write_results(run: Run, path: str | Path, config_text: str) -> None:
         write_series(est, "k", np.asarray(r.k_hat), "1 (rotor health, 1 = healthy)")
         write_series(cmd, "f", np.asarray(r.f_c), "N")
         write_series(asm, "P", np.asarray(r.capability), "1")
-        write_series(asm, "rho_hat_fit", np.asarray(r.rho_fit), measure_units)
+        ds = write_series(asm, "rho_hat_fit", np.asarray(r.rho_fit), measure_units)
+        ds.attrs["family"] = run.scenario.fit_family
+        ds.attrs["coefficients"] = run.scenario.fit_coefficients
+        ds.attrs["source"] = run.scenario.fit_source
         write_series(asm, "rho_hat_exact", np.asarray(r.rho_exact), measure_units)
         write_series(asm, "rho_true", np.asarray(r.rho_true), measure_units)
         asm.attrs["measure"] = run.scenario.measure
