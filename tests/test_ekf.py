@@ -151,3 +151,41 @@ def test_fault_vector_is_corrected_by_the_full_jacobian(paper):
     late = np.asarray(r.time) > 2.0
     bias = np.abs((np.asarray(r.d_hat)[late] - d_true[late]).mean(axis=0))
     assert np.all(bias < 0.1 * np.abs(d_true[late]).mean(axis=0) + 0.02), bias
+
+
+@st.composite
+def airframes(draw):
+    m = draw(st.sampled_from([4, 6]))
+    jitter = draw(st.lists(st.floats(-10, 10), min_size=m, max_size=m))
+    return {
+        "name": "random",
+        "mass": draw(st.floats(1.0, 2.0)),
+        "gravity": 9.8,
+        "inertia": draw(st.lists(st.floats(0.02, 0.08), min_size=3, max_size=3)),
+        "rotor_defaults": {
+            "arm": draw(st.floats(0.2, 0.35)),
+            "k_mu": draw(st.floats(0.05, 1.0)),
+            "f_min": 0.0,
+            "f_max": draw(st.floats(5.0, 8.0)),
+        },
+        "rotors": [
+            {"angle": i * 360.0 / m + jitter[i], "spin": 1 if i % 2 == 0 else -1} for i in range(m)
+        ],
+    }
+
+
+@settings(max_examples=6, deadline=None)
+@given(airframes(), st.integers(0, 5), st.floats(0.5, 0.9), st.integers(0, 2**32))
+def test_loop_matches_reference_on_random_airframes(paper_data, airframe, rotor, to, seed):
+    import copy
+
+    data = copy.deepcopy(paper_data)
+    data["airframe"] = airframe
+    rotor = rotor % len(airframe["rotors"]) + 1
+    data["sim"]["duration"] = 0.4
+    data["sim"]["initial_state"] = {"h": 10.0, "phi": 0.05}
+    data["faults"] = [{"rotor": rotor, "step": {"at": 0.1, "to": to}}]
+    config = quadcap.config.parse_config(data)
+    run = quadcap.scenario.simulate(config, seed=seed)
+    separable = len(airframe["rotors"]) == 4
+    _compare(run.result, _reference(config, run.result), 1e-9 if separable else 1e-7)

@@ -376,3 +376,17 @@ def test_missing_fit_file(write_yaml):
     data["assessment"]["rho_fit"] = {"file": "nowhere.h5", "family": "quadratic"}
     with pytest.raises(ConfigError, match=r"assessment\.rho_fit\.file: cannot read"):
         load_config(write_yaml(data))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["paper.yaml", "paper-literal.yaml"])
+def test_accuracy_over_seeds(name):
+    """The accuracy target over ten seeds (paper.yaml); paper-literal is reported, not held."""
+    config = load_config(packaged_config(name))
+    rms = np.array([simulate(config, seed).summary["k_hat_rms"][1:3] for seed in range(10)])
+    summaries = [simulate(config, seed).summary for seed in range(10)]
+    assert all(s["p_zero_time"] < s["altitude_error_time"] for s in summaries)
+    if name == "paper.yaml":
+        assert rms.max() <= 0.03, rms
+    else:
+        assert rms.min() > 0.05, rms
