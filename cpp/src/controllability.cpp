@@ -6,12 +6,12 @@ namespace quadcap {
 
 namespace {
 
-std::string shape(const Matrix& m) {
+std::string shape(MatrixRef m) {
     return std::to_string(m.rows()) + " x " + std::to_string(m.cols());
 }
 
 // Generators (scaled by the half-widths) and centre of Omega.
-void attainable_zonotope(const Matrix& bf, const Vector& f_min, const Vector& f_max,
+void attainable_zonotope(MatrixRef bf, VectorRef f_min, VectorRef f_max,
                          Matrix& generators, Vector& centre) {
     generators = bf * (0.5 * (f_max - f_min)).asDiagonal();
     centre = bf * (0.5 * (f_max + f_min));
@@ -19,8 +19,8 @@ void attainable_zonotope(const Matrix& bf, const Vector& f_min, const Vector& f_
 
 }  // namespace
 
-void check_attainable_set(const Matrix& bf, const Vector& f_min, const Vector& f_max,
-                          const Vector& g) {
+void check_attainable_set(MatrixRef bf, VectorRef f_min, VectorRef f_max,
+                          VectorRef g) {
     const auto m = bf.cols();
     if (bf.rows() < 1 || bf.rows() > kMaxDim)
         throw std::invalid_argument("B_f: expected 1 to 16 rows, got " + shape(bf));
@@ -43,7 +43,7 @@ void check_attainable_set(const Matrix& bf, const Vector& f_min, const Vector& f
                                         ": must satisfy f_min <= f_max");
 }
 
-double acai(const Matrix& bf, const Vector& f_min, const Vector& f_max, const Vector& g) {
+double acai(MatrixRef bf, VectorRef f_min, VectorRef f_max, VectorRef g) {
     check_attainable_set(bf, f_min, f_max, g);
     Matrix generators;
     Vector centre;
@@ -51,27 +51,56 @@ double acai(const Matrix& bf, const Vector& f_min, const Vector& f_max, const Ve
     return zonotope_margin(generators, centre, g);
 }
 
-Vector acai_batch(const Matrix& bf, const Vector& f_min, const Vector& f_max, const Vector& g,
-                  const Matrix& efficiencies) {
+Vector acai_batch(MatrixRef bf, VectorRef f_min, VectorRef f_max, VectorRef g,
+                  MatrixRef efficiencies) {
     check_attainable_set(bf, f_min, f_max, g);
     if (efficiencies.cols() != bf.cols())
         throw std::invalid_argument("efficiencies: expected " + std::to_string(bf.cols()) +
                                     " columns (one per rotor), got " + shape(efficiencies));
     if (!efficiencies.allFinite())
         throw std::invalid_argument("efficiencies: must be finite (no NaN or inf)");
+    const Vector half = 0.5 * (f_max - f_min);
+    const Vector mid = 0.5 * (f_max + f_min);
+    // Scaling column j by eta_j > 0 changes neither which subsets have full rank nor their
+    // normals, so the healthy airframe's normals serve every case without a zero efficiency
+    // (SPEC 4.4); only cases with a dead rotor are enumerated afresh.
+    std::vector<Vector> normals;
+    for_each_facet_normal(bf, 0, static_cast<int>(bf.cols()),
+                          [&](const auto& xi, const Subset&) { normals.emplace_back(xi); });
+    Matrix xi(static_cast<Eigen::Index>(normals.size()), bf.rows());
+    for (Eigen::Index s = 0; s < xi.rows(); ++s) xi.row(s) = normals[s].transpose();
+    const Matrix projected = xi * bf;  // xi_S . b_j
+    const Vector projected_g = xi * g;
+
+    Matrix generators(bf.rows(), bf.cols());
+    MarginAccumulator acc;
+    acc.generators = &generators;
     Vector out(efficiencies.rows());
-    Matrix generators;
-    Vector centre;
+    Vector d(xi.rows());
     for (Eigen::Index i = 0; i < efficiencies.rows(); ++i) {
-        const Matrix scaled = bf * efficiencies.row(i).transpose().asDiagonal();
-        attainable_zonotope(scaled, f_min, f_max, generators, centre);
-        out(i) = zonotope_margin(generators, centre, g);
+        const auto eta = efficiencies.row(i).transpose();
+        acc.restart();
+        if ((eta.array() != 0.0).all()) {
+            d.noalias() = projected.cwiseAbs() * eta.cwiseProduct(half);
+            d -= (projected * eta.cwiseProduct(mid) - projected_g).cwiseAbs();
+            acc.facets = d.size();
+            if (d.size() > 0) {
+                acc.min_d = d.minCoeff();
+                acc.min_abs_d = d.cwiseAbs().minCoeff();
+            }
+        } else {
+            generators.noalias() = bf * eta.cwiseProduct(half).asDiagonal();
+            acc.offset.noalias() = bf * eta.cwiseProduct(mid);
+            acc.offset -= g;
+            for_each_facet_normal(generators, 0, static_cast<int>(bf.cols()), acc);
+        }
+        out(i) = acc.toolbox_margin();
     }
     return out;
 }
 
-double signed_distance(const Matrix& bf, const Vector& f_min, const Vector& f_max,
-                       const Vector& g) {
+double signed_distance(MatrixRef bf, VectorRef f_min, VectorRef f_max,
+                       VectorRef g) {
     const double margin = acai(bf, f_min, f_max, g);
     if (margin > 0.0) return margin;  // inside: the least facet distance is the Euclidean one
     const SmallVector f = bounded_least_squares(bf, g, f_min, f_max);
@@ -79,7 +108,7 @@ double signed_distance(const Matrix& bf, const Vector& f_min, const Vector& f_ma
     return distance < kZeroMargin ? 0.0 : -distance;
 }
 
-int kalman_rank(const Matrix& a, const Matrix& b) {
+int kalman_rank(MatrixRef a, MatrixRef b) {
     if (a.rows() != a.cols()) throw std::invalid_argument("A: must be square, got " + shape(a));
     if (b.rows() != a.rows())
         throw std::invalid_argument("B: expected " + std::to_string(a.rows()) + " rows, got " +

@@ -11,23 +11,23 @@ namespace quadcap {
 
 // Checks shapes and values of (B_f, f_min, f_max, G); throws std::invalid_argument naming the
 // offending argument. f_min and f_max have one entry per column of B_f.
-void check_attainable_set(const Matrix& bf, const Vector& f_min, const Vector& f_max,
-                          const Vector& g);
+void check_attainable_set(MatrixRef bf, VectorRef f_min, VectorRef f_max,
+                          VectorRef g);
 
 // Available control authority index (toolbox convention, SPEC 4.2).
-double acai(const Matrix& bf, const Vector& f_min, const Vector& f_max, const Vector& g);
+double acai(MatrixRef bf, VectorRef f_min, VectorRef f_max, VectorRef g);
 
 // ACAI for each row of `efficiencies` (cases x m): rotor j's column is scaled by eta_j.
-Vector acai_batch(const Matrix& bf, const Vector& f_min, const Vector& f_max, const Vector& g,
-                  const Matrix& efficiencies);
+Vector acai_batch(MatrixRef bf, VectorRef f_min, VectorRef f_max, VectorRef g,
+                  MatrixRef efficiencies);
 
 // Euclidean signed distance from G to the boundary of Omega: the margin inside, minus the
 // distance min_f ||B_f f - G|| outside (0 on the boundary or when Omega has no interior and
 // contains G).
-double signed_distance(const Matrix& bf, const Vector& f_min, const Vector& f_max,
-                       const Vector& g);
+double signed_distance(MatrixRef bf, VectorRef f_min, VectorRef f_max,
+                       VectorRef g);
 
 // Rank of the Kalman controllability matrix [B, AB, ..., A^(n-1) B].
-int kalman_rank(const Matrix& a, const Matrix& b);
+int kalman_rank(MatrixRef a, MatrixRef b);
 
 }  // namespace quadcap

@@ -25,6 +25,9 @@ namespace quadcap {
 
 using Matrix = Eigen::MatrixXd;
 using Vector = Eigen::VectorXd;
+// Function boundaries take Eigen::Ref, so callers pass blocks and maps without copies.
+using MatrixRef = const Eigen::Ref<const Matrix>&;
+using VectorRef = const Eigen::Ref<const Vector>&;
 
 // State dimensions stay small (<= 16): the enumeration keeps its bases on the stack.
 constexpr int kMaxDim = 16;
@@ -40,58 +43,96 @@ constexpr double kZeroMargin = 1e-10;
 // Binomial coefficient as a double (subset counts overflow 32 bits quickly).
 double binomial(int n, int k);
 
+namespace detail {
+
+// One level of the depth-first search. `c` is an orthonormal basis (n x Cols) of the orthogonal
+// complement of the columns chosen so far; Cols is a compile-time count for the common sizes (so
+// ACAI's n = 4 and the recovery region's n = 8 run on fixed-size, unrolled Eigen types) or
+// Eigen::Dynamic for other n. Candidates for the next column are [begin, end).
+constexpr int max_size(int size) { return size == Eigen::Dynamic ? kMaxDim : size; }
+template <int Rows, int Cols>
+using Small = Eigen::Matrix<double, Rows, Cols, 0, max_size(Rows), max_size(Cols)>;
+
+template <int Dim, int Cols, class Visit>
+void facet_search(const Matrix& generators, const Small<Dim, Cols>& c, int begin, int end,
+                  int depth, Subset& subset, Visit& visit) {
+    constexpr int NextCols = Cols == Eigen::Dynamic ? Eigen::Dynamic : Cols - 1;
+    using Column = Small<Dim, 1>;
+    using Coords = Small<Cols, 1>;
+    using Next = Small<Dim, NextCols>;
+    if constexpr (Cols == 1) {
+        return;  // never called: the search visits at two complement columns; ends the recursion
+    } else {
+        const int n = static_cast<int>(c.rows());
+        const int k = static_cast<int>(c.cols());
+        const int m = static_cast<int>(generators.cols());
+        end = std::min(end, m - (k - 2));  // leave room for the k - 2 columns still to choose
+        for (int j = begin; j < end; ++j) {
+            const Eigen::Map<const Column> g(generators.col(j).data(), n);
+            const Coords a = c.transpose() * g;
+            const double an2 = a.squaredNorm();
+            if (!(an2 > kRankTolerance * kRankTolerance * g.squaredNorm())) continue;  // prune
+            const double an = std::sqrt(an2);
+            subset[depth] = j;
+            if (k == 2) {  // the last column: the normal is the complement's other direction
+                const Column normal = (c.col(1) * a(0) - c.col(0) * a(1)) / an;
+                visit(normal, subset);
+                continue;
+            }
+            // Householder reflection mapping a onto a multiple of e1; its other columns span
+            // the complement of a, so c * H[:, 1:] spans the complement of the chosen columns
+            // together with column j.
+            Coords u = a;
+            u(0) += (a(0) >= 0 ? an : -an);
+            const Column cu = c * u;
+            const double scale = 2.0 / u.squaredNorm();
+            Next next;
+            if constexpr (NextCols == Eigen::Dynamic) {
+                next = c.rightCols(k - 1) - (scale * cu) * u.tail(k - 1).transpose();
+            } else {
+                next = c.template rightCols<NextCols>() -
+                       (scale * cu) * u.template tail<NextCols>().transpose();
+            }
+            facet_search<Dim, NextCols>(generators, next, j + 1, m, depth + 1, subset, visit);
+        }
+    }
+}
+
+template <int Dim, class Visit>
+void for_each_facet_normal(const Matrix& generators, int first_begin, int first_end,
+                           Visit&& visit) {
+    using Basis = Small<Dim, Dim>;
+    const int n = static_cast<int>(generators.rows());
+    Subset subset{};
+    if (n == 1) {  // the single, empty subset
+        if (first_begin <= 0 && 0 < first_end) visit(Basis::Identity(1, 1).col(0), subset);
+        return;
+    }
+    const Basis identity = Basis::Identity(n, n);
+    facet_search<Dim, Dim>(generators, identity, first_begin, first_end, 0, subset, visit);
+}
+
+}  // namespace detail
+
 // Calls visit(normal, subset) for every subset of n-1 columns of `generators` (n x M) whose rank
 // is n-1, where normal is a unit vector orthogonal to those columns and subset holds their
-// indices in increasing order (its first n-1 entries). Subsets are visited in lexicographic order of their indices, and
-// only those whose first index lies in [first_begin, first_end).
+// indices in increasing order (its first n-1 entries). Subsets are visited in lexicographic
+// order of their indices, and only those whose first index lies in [first_begin, first_end).
 template <class Visit>
 void for_each_facet_normal(const Matrix& generators, int first_begin, int first_end,
                            Visit&& visit) {
-    const int n = static_cast<int>(generators.rows());
-    const int m = static_cast<int>(generators.cols());
-    if (n < 1 || n > kMaxDim) throw std::invalid_argument("zonotope dimension must be 1..16");
-    const int depth_total = n - 1;
-    if (m < depth_total) return;
-
-    std::array<SmallMatrix, kMaxDim> basis;  // basis[d]: complement after d columns, n x (n-d)
-    basis[0] = SmallMatrix::Identity(n, n);
-    Subset subset{};
-
-    // Iterative depth-first search: at depth d try columns subset[d] = next[d], next[d]+1, ...
-    std::array<int, kMaxDim> next{};
-    int d = 0;
-    if (depth_total == 0) {
-        if (first_begin <= 0 && 0 < first_end) visit(basis[0].col(0), subset);
-        return;
-    }
-    next[0] = first_begin;
-    while (d >= 0) {
-        const int last_start = m - (depth_total - d);  // leave room for the remaining columns
-        const int limit = (d == 0) ? std::min(first_end, last_start + 1) : last_start + 1;
-        if (next[d] >= limit) {
-            --d;
-            continue;
-        }
-        const int j = next[d]++;
-        const SmallMatrix& c = basis[d];
-        const SmallVector a = c.transpose() * generators.col(j);
-        const double an = a.norm();
-        if (!(an > kRankTolerance * generators.col(j).norm())) continue;  // in the span: prune  // column in the span so far: prune
-        // Householder reflection mapping a onto a multiple of e1; its other columns span the
-        // complement of a, so c * H[:, 1:] spans the complement of the chosen columns plus j.
-        SmallVector u = a;
-        u(0) += (a(0) >= 0 ? an : -an);
-        const SmallVector cu = c * u;
-        const double scale = 2.0 / u.squaredNorm();
-        const int k = static_cast<int>(c.cols());
-        basis[d + 1] = c.rightCols(k - 1) - scale * cu * u.tail(k - 1).transpose();
-        subset[d] = j;
-        if (d + 1 == depth_total) {
-            visit(basis[d + 1].col(0), subset);
-        } else {
-            next[d + 1] = j + 1;
-            ++d;
-        }
+    switch (generators.rows()) {
+        case 1: return detail::for_each_facet_normal<1>(generators, first_begin, first_end, visit);
+        case 2: return detail::for_each_facet_normal<2>(generators, first_begin, first_end, visit);
+        case 3: return detail::for_each_facet_normal<3>(generators, first_begin, first_end, visit);
+        case 4: return detail::for_each_facet_normal<4>(generators, first_begin, first_end, visit);
+        case 6: return detail::for_each_facet_normal<6>(generators, first_begin, first_end, visit);
+        case 8: return detail::for_each_facet_normal<8>(generators, first_begin, first_end, visit);
+        default:
+            if (generators.rows() < 1 || generators.rows() > kMaxDim)
+                throw std::invalid_argument("zonotope dimension must be 1..16");
+            return detail::for_each_facet_normal<Eigen::Dynamic>(generators, first_begin,
+                                                                 first_end, visit);
     }
 }
 
@@ -111,12 +152,6 @@ std::vector<Visitor> enumerate_facet_normals(const Matrix& generators, const Vis
                                   [&v](const auto& xi, const Subset& s) { v(xi, s); });
         }
     };
-    if (generators.rows() == 1) {  // a single, empty subset
-        auto& v = visitors[0];
-        for_each_facet_normal(generators, 0, 1,
-                              [&v](const auto& xi, const Subset& s) { v(xi, s); });
-        return visitors;
-    }
     threads = std::max(1, std::min(threads, first_count));
     if (threads == 1) {
         work();
@@ -144,6 +179,10 @@ struct MarginAccumulator {
         min_d = std::min(min_d, d);
         min_abs_d = std::min(min_abs_d, std::abs(d));
         ++facets;
+    }
+    void restart() {
+        min_d = min_abs_d = std::numeric_limits<double>::infinity();
+        facets = 0;
     }
     void merge(const MarginAccumulator& other) {
         min_d = std::min(min_d, other.min_d);
