@@ -23,7 +23,7 @@ import quadcap  # noqa: E402
 from quadcap import _core  # noqa: E402
 from quadcap.config import load_config, packaged_config  # noqa: E402
 from quadcap.scenario import build_spec  # noqa: E402
-from reference_loop import Reference, derivative, jacobian  # noqa: E402
+from reference_loop import Reference, derivative, jacobian, schedule  # noqa: E402
 
 
 def best_of(fn, repeats: int) -> float:
@@ -70,8 +70,6 @@ class FilterpyLoop(Reference):
         out = []
         for i in range(len(process_noise)):
             t = i * dt
-            from reference_loop import schedule
-
             k = np.array([schedule(ts, ks, t) for ts, ks in self.schedules])
             f_c = self.control(ekf.x.ravel()[:8])
             x = self.rk4(x, self.bf @ (k * f_c), dt)
