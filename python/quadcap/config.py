@@ -176,18 +176,20 @@ def packaged_config(name: str) -> Path:
 # ---------------------------------------------------------------- airframes
 
 
-def _ring(count: int, spins: str, **rotor: Any) -> list[dict[str, Any]]:
-    """`count` rotors evenly spaced from 0 deg, spins given as a string of P (+1) and N (-1)."""
-    start = rotor.pop("start", 0.0)
+def _ring(count: int, spins: str, start: float = 0.0) -> list[dict[str, Any]]:
+    """`count` rotors evenly spaced from `start` deg, spins as a string of P (+1) and N (-1)."""
     return [
-        {"angle": start + i * 360.0 / count, "spin": 1 if s == "P" else -1, **rotor}
+        {"angle": start + i * 360.0 / count, "spin": 1 if s == "P" else -1}
         for i, s in enumerate(spins)
     ]
 
 
-_DU = {"mass": 1.535, "gravity": 9.80, "inertia": [0.0411, 0.0478, 0.0599]}
-_DU_ROTOR = {"arm": 0.275, "k_mu": 0.1, "f_min": 0.0, "f_max": 6.125}
-_PAPER_ROTOR = {"arm": 0.28, "k_mu": 1.0, "f_min": 0.0, "f_max": 6.0}
+_DU = {
+    "mass": 1.535,
+    "gravity": 9.80,
+    "inertia": [0.0411, 0.0478, 0.0599],
+    "rotor_defaults": {"arm": 0.275, "k_mu": 0.1, "f_min": 0.0, "f_max": 6.125},
+}
 
 PRESETS: dict[str, dict[str, Any]] = {
     # The paper's quadrotor (Liu et al., CCC 2014): "+" layout, k_mu = 1.
@@ -196,19 +198,21 @@ PRESETS: dict[str, dict[str, Any]] = {
         "mass": 1.535,
         "gravity": 9.8,
         "inertia": [0.0411, 0.0478, 0.0599],
-        "rotors": _ring(4, "NPNP", **_PAPER_ROTOR),
+        "rotor_defaults": {"arm": 0.28, "k_mu": 1.0, "f_min": 0.0, "f_max": 6.0},
+        "rotors": _ring(4, "NPNP"),
     },
-    "quad-plus": {"name": "quad-plus", **_DU, "rotors": _ring(4, "NPNP", **_DU_ROTOR)},
-    "quad-x": {"name": "quad-x", **_DU, "rotors": _ring(4, "NPNP", start=45.0, **_DU_ROTOR)},
-    "hexa-pnpnpn": {"name": "hexa-pnpnpn", **_DU, "rotors": _ring(6, "PNPNPN", **_DU_ROTOR)},
-    "hexa-ppnnpn": {"name": "hexa-ppnnpn", **_DU, "rotors": _ring(6, "PPNNPN", **_DU_ROTOR)},
-    "octo": {"name": "octo", **_DU, "rotors": _ring(8, "PNPNPNPN", **_DU_ROTOR)},
+    # The rest share the Du hexacopter's mass, inertia and rotors (SPEC 2).
+    "quad-plus": {"name": "quad-plus", **_DU, "rotors": _ring(4, "NPNP")},
+    "quad-x": {"name": "quad-x", **_DU, "rotors": _ring(4, "NPNP", start=45.0)},
+    "hexa-pnpnpn": {"name": "hexa-pnpnpn", **_DU, "rotors": _ring(6, "PNPNPN")},
+    "hexa-ppnnpn": {"name": "hexa-ppnnpn", **_DU, "rotors": _ring(6, "PPNNPN")},
+    "octo": {"name": "octo", **_DU, "rotors": _ring(8, "PNPNPNPN")},
     # Coaxial X8: four arms, an upper and a lower rotor of opposite spin on each.
     "coaxial-x8": {
         "name": "coaxial-x8",
         **_DU,
         "rotors": [
-            {"angle": 45.0 + 90.0 * i, "spin": s * (1 if i % 2 == 0 else -1), **_DU_ROTOR}
+            {"angle": 45.0 + 90.0 * i, "spin": s * (1 if i % 2 == 0 else -1)}
             for i in range(4)
             for s in (1, -1)
         ],
@@ -217,7 +221,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "coaxial-y6": {
         "name": "coaxial-y6",
         **_DU,
-        "rotors": [{"angle": 120.0 * i, "spin": s, **_DU_ROTOR} for i in range(3) for s in (1, -1)],
+        "rotors": [{"angle": 120.0 * i, "spin": s} for i in range(3) for s in (1, -1)],
     },
 }
 
@@ -241,10 +245,15 @@ def _rotor(section: Section, defaults: dict[str, Any]) -> Rotor:
 
 def parse_airframe(section: Section) -> Airframe:
     """Reads an ``airframe:`` mapping: either full parameters, or ``preset: NAME`` with optional
-    overrides of any top-level key (name, mass, gravity, inertia, rotor_defaults, rotors)."""
+    overrides of any top-level key (name, mass, gravity, inertia, rotor_defaults, rotors);
+    an overriding ``rotor_defaults`` is merged key by key into the preset's."""
     if section.has("preset"):
         name = section.string("preset", choices=sorted(PRESETS))
-        data = {**copy.deepcopy(PRESETS[name]), **{k: v for k, v in section.data.items()}}
+        data = copy.deepcopy(PRESETS[name])
+        for key, value in section.data.items():
+            if key == "rotor_defaults" and isinstance(value, dict):
+                value = {**data["rotor_defaults"], **value}  # override single rotor parameters
+            data[key] = value
         data.pop("preset")
         return parse_airframe(Section(data, section.path))
     name = section.string("name", "custom")
