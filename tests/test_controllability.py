@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import quadcap
 import reference as ref
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import lsq_linear
 from scipy.spatial import ConvexHull
@@ -73,12 +75,24 @@ def airframes(draw, min_rotors=2, max_rotors=16):
     return b_f, f_min, f_max, g
 
 
+def rank_is_ambiguous(b_f):
+    """True when some subset of n-1 columns is singular only to within 1e-13..1e-7 (relative):
+    two rank tests with the same 1e-10 threshold but different measures may then disagree."""
+    n, m = b_f.shape
+    for subset in itertools.combinations(range(m), n - 1):
+        s = np.linalg.svd(b_f[:, subset], compute_uv=False)
+        if s.size and 1e-13 * s.max() < s.min() < 1e-7 * s.max():
+            return True
+    return False
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(airframes())
 def test_acai_equals_numpy_reference(case):
     """Agreement to 1e-9 for well-separated rotors; nearly coplanar columns (drawn here on
-    purpose) make some facet normals ill-conditioned (condition ~1e5), hence 1e-7."""
+    purpose) make some facet normals ill-conditioned (condition up to 1e7), hence 1e-7."""
     b_f, f_min, f_max, g = case
+    assume(not rank_is_ambiguous(b_f))
     expected = ref.acai(b_f, f_min, f_max, g)
     assert quadcap.acai(b_f, f_min, f_max, g) == pytest.approx(expected, abs=1e-7, rel=1e-7)
 
