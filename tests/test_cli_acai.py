@@ -104,3 +104,14 @@ def test_bad_option_is_one_line_exit_2():
     result = run("acai", "--failures", "triple")
     assert result.exit_code == 2
     assert len(result.stderr.strip().splitlines()) == 1 and "--failures" in result.stderr
+
+
+def test_give_up_height_judges_torques_only():
+    result = run("acai", "--give-up", "height", "--failures", "none", "--json")
+    assert result.exit_code == 0, result.output
+    (case,) = json.loads(result.stdout)["cases"]
+    airframe = quadcap.airframe_preset("paper")
+    # Without the thrust row the hover point is zero torque; the states are phi, theta, psi
+    # and their rates.
+    expected = quadcap.acai(airframe.B_f[1:], airframe.f_min, airframe.f_max, np.zeros(3))
+    assert case["acai"] == pytest.approx(expected) and case["rank"] == 6
