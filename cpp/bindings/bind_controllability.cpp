@@ -3,25 +3,14 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
-#include <variant>
-
+#include "bounds.hpp"
 #include "quadcap/controllability.hpp"
 
 namespace py = pybind11;
 using quadcap::Matrix;
 using quadcap::Vector;
-
-namespace {
-
-// Thrust bounds arrive as a scalar (every rotor) or one value per rotor.
-using Bounds = std::variant<double, Vector>;
-
-Vector per_rotor(const Bounds& b, Eigen::Index m) {
-    if (const double* s = std::get_if<double>(&b)) return Vector::Constant(m, *s);
-    return std::get<Vector>(b);
-}
-
-}  // namespace
+using quadcap_bindings::Bounds;
+using quadcap_bindings::per_rotor;
 
 void bind_controllability(py::module_& m) {
     m.def(

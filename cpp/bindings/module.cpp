@@ -4,8 +4,12 @@
 namespace py = pybind11;
 
 void bind_controllability(py::module_& m);
+void bind_recovery(py::module_& m);
+void bind_facet_table(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
     m.doc() = "quadcap's C++ core (Eigen); the public API is the quadcap package";
     bind_controllability(m);
+    bind_recovery(m);
+    bind_facet_table(m);
 }

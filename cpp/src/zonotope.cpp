@@ -25,3 +25,23 @@ double zonotope_margin(const Matrix& generators, const Vector& centre, const Vec
 }
 
 }  // namespace quadcap
+
+namespace quadcap {
+
+int resolve_threads(int threads) {
+    if (threads > 0) return threads;
+    return std::max(1u, std::thread::hardware_concurrency());
+}
+
+double zonotope_margin_planes(const Matrix& generators, const Vector& centre, const Vector& point,
+                              int threads) {
+    if (generators.rows() < 2) return zonotope_margin(generators, centre, point, 1);
+    const Matrix offset = centre - point;
+    const auto parts =
+        enumerate_facet_planes(generators, offset, PlaneMarginAccumulator{}, resolve_threads(threads));
+    PlaneMarginAccumulator total;
+    for (const auto& p : parts) total.merge(p);
+    return total.toolbox_margin();
+}
+
+}  // namespace quadcap

@@ -40,6 +40,9 @@ constexpr double kZeroMargin = 1e-10;
 // Binomial coefficient as a double (subset counts overflow 32 bits quickly).
 double binomial(int n, int k);
 
+// threads <= 0 means every hardware thread.
+int resolve_threads(int threads);
+
 // Calls visit(normal, subset) for every subset of n-1 columns of `generators` (n x M) whose rank
 // is n-1, where normal is a unit vector orthogonal to those columns and subset holds their
 // indices in increasing order (its first n-1 entries). Subsets are visited in lexicographic order of their indices, and
@@ -95,28 +98,16 @@ void for_each_facet_normal(const Matrix& generators, int first_begin, int first_
     }
 }
 
-// Runs for_each_facet_normal on `threads` threads, one task per first index, and returns one
-// visitor per first index (in index order) so that callers reduce deterministically.
-template <class Visitor>
-std::vector<Visitor> enumerate_facet_normals(const Matrix& generators, const Visitor& proto,
-                                             int threads) {
-    const int first_count =
-        std::max(0, static_cast<int>(generators.cols()) - static_cast<int>(generators.rows()) + 2);
+// Runs task(first_index, visitor) for first_index in [0, first_count) on `threads` threads and
+// returns one visitor per first index (in index order) so that callers reduce deterministically.
+template <class Visitor, class Task>
+std::vector<Visitor> run_per_first_index(int first_count, const Visitor& proto, int threads,
+                                         Task&& task) {
     std::vector<Visitor> visitors(std::max(first_count, 1), proto);
     std::atomic<int> counter{0};
     auto work = [&] {
-        for (int i = counter++; i < first_count; i = counter++) {
-            Visitor& v = visitors[i];
-            for_each_facet_normal(generators, i, i + 1,
-                                  [&v](const auto& xi, const Subset& s) { v(xi, s); });
-        }
+        for (int i = counter++; i < first_count; i = counter++) task(i, visitors[i]);
     };
-    if (generators.rows() == 1) {  // a single, empty subset
-        auto& v = visitors[0];
-        for_each_facet_normal(generators, 0, 1,
-                              [&v](const auto& xi, const Subset& s) { v(xi, s); });
-        return visitors;
-    }
     threads = std::max(1, std::min(threads, first_count));
     if (threads == 1) {
         work();
@@ -127,6 +118,192 @@ std::vector<Visitor> enumerate_facet_normals(const Matrix& generators, const Vis
     }
     return visitors;
 }
+
+// Number of distinct first indices of the (n-1)-subsets of M columns.
+inline int first_index_count(const Matrix& generators) {
+    return std::max(0,
+                    static_cast<int>(generators.cols()) - static_cast<int>(generators.rows()) + 2);
+}
+
+// Runs for_each_facet_normal on `threads` threads, one task per first index, and returns one
+// visitor per first index (in index order) so that callers reduce deterministically.
+template <class Visitor>
+std::vector<Visitor> enumerate_facet_normals(const Matrix& generators, const Visitor& proto,
+                                             int threads) {
+    if (generators.rows() == 1) {  // a single, empty subset
+        std::vector<Visitor> visitors(1, proto);
+        auto& v = visitors[0];
+        for_each_facet_normal(generators, 0, 1,
+                              [&v](const auto& xi, const Subset& s) { v(xi, s); });
+        return visitors;
+    }
+    return run_per_first_index(
+        first_index_count(generators), proto, threads, [&generators](int i, Visitor& v) {
+            for_each_facet_normal(generators, i, i + 1,
+                                  [&v](const auto& xi, const Subset& s) { v(xi, s); });
+        });
+}
+
+// ---------------------------------------------------------------- plane-wise enumeration
+//
+// The same subsets, visited a plane at a time: once n-2 columns are chosen, their orthogonal
+// complement is a plane, and every later column j that is not in their span closes a facet whose
+// normal lies in that plane, perpendicular to j's projection. Working in projected coordinates
+// (the generators and a few extra vectors expressed in an orthonormal basis of the current
+// complement) turns each facet's support sum into a 2-D cross product per generator, which is
+// what makes 10^7 subsets a second's work.
+
+// One plane: generator l has plane coordinates (u[l], v[l]); extra vector e has (eu[e], ev[e]).
+// Leaves j in [leaf_begin, leaf_end) close facets; j is skipped when its projection is shorter
+// than kRankTolerance * column_norms[j] (rank deficient, SPEC 4.2). basis is the n x 2 orthonormal
+// basis of the plane (column-major), prefix holds the n-2 chosen indices.
+struct FacetPlane {
+    const double* u;
+    const double* v;
+    const double* eu;
+    const double* ev;
+    const double* basis;
+    const double* column_norms;
+    int n;
+    int columns;
+    int extras;
+    int leaf_begin;
+    int leaf_end;
+    const Subset* prefix;
+};
+
+// Calls visit(const FacetPlane&) for every prefix of n-2 columns of rank n-2 whose subset's first
+// index (the prefix's first entry, or the leaf itself when n == 2) lies in [first_begin,
+// first_end). Needs n >= 2. `extras` (n x E) are projected alongside (for example, offsets).
+template <class Visit>
+void for_each_facet_plane(const Matrix& generators, const Matrix& extras, int first_begin,
+                          int first_end, Visit&& visit) {
+    using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    const int n = static_cast<int>(generators.rows());
+    const int m = static_cast<int>(generators.cols());
+    const int e = static_cast<int>(extras.cols());
+    if (n < 2 || n > kMaxDim) throw std::invalid_argument("zonotope dimension must be 2..16");
+    if (extras.rows() != n) throw std::invalid_argument("extras: expected one row per dimension");
+    if (m < n - 1) return;
+    const Vector norms = generators.colwise().norm().transpose();
+    const int depth_total = n - 2;  // prefix length
+
+    // Per depth d: coordinates in the complement of the first d chosen columns ((n-d) rows).
+    std::vector<RowMatrix> p(depth_total + 1), q(depth_total + 1);
+    std::vector<SmallMatrix> c(depth_total + 1);
+    p[0] = generators;
+    q[0] = extras;
+    c[0] = SmallMatrix::Identity(n, n);
+    for (int d = 1; d <= depth_total; ++d) {
+        p[d].resize(n - d, m);
+        q[d].resize(n - d, e);
+    }
+    Eigen::RowVectorXd wp(m), wq(e);
+    Subset prefix{};
+    auto plane = [&](int d, int begin, int end) {
+        FacetPlane pl{p[d].row(0).data(), p[d].row(1).data(), q[d].row(0).data(),
+                      q[d].row(1).data(), c[d].data(), norms.data(), n, m, e, begin, end,
+                      &prefix};
+        visit(static_cast<const FacetPlane&>(pl));
+    };
+    if (depth_total == 0) {
+        plane(0, std::max(first_begin, 0), std::min(first_end, m));
+        return;
+    }
+    std::array<int, kMaxDim> next{};
+    next[0] = first_begin;
+    int d = 0;
+    while (d >= 0) {
+        // Leave room for the rest of the prefix and at least one leaf.
+        const int last_start = m - (depth_total - d) - 1;
+        const int limit = (d == 0) ? std::min(first_end, last_start + 1) : last_start + 1;
+        if (next[d] >= limit) {
+            --d;
+            continue;
+        }
+        const int j = next[d]++;
+        const int k = n - d;  // rows at this depth
+        const SmallVector a = p[d].col(j);
+        const double an = a.norm();
+        if (!(an > kRankTolerance * norms(j))) continue;  // in the span so far: prune subtree
+        // Householder reflection H = I - s u u^T maps a onto a multiple of e1; rows 2.. of H x
+        // are x's coordinates in the complement of the chosen columns plus j.
+        SmallVector u = a;
+        u(0) += (a(0) >= 0 ? an : -an);
+        const double s = 2.0 / u.squaredNorm();
+        wp.noalias() = u.transpose() * p[d];
+        for (int r = 0; r < k - 1; ++r) p[d + 1].row(r) = p[d].row(r + 1) - (s * u(r + 1)) * wp;
+        if (e > 0) {
+            wq.noalias() = u.transpose() * q[d];
+            for (int r = 0; r < k - 1; ++r)
+                q[d + 1].row(r) = q[d].row(r + 1) - (s * u(r + 1)) * wq;
+        }
+        const SmallVector cu = c[d] * u;
+        c[d + 1] = c[d].rightCols(k - 1) - s * cu * u.tail(k - 1).transpose();
+        prefix[d] = j;
+        if (d + 1 == depth_total) {
+            plane(d + 1, j + 1, m);
+        } else {
+            next[d + 1] = j + 1;
+            ++d;
+        }
+    }
+}
+
+// for_each_facet_plane on `threads` threads, one task per first index, one visitor per task.
+template <class Visitor>
+std::vector<Visitor> enumerate_facet_planes(const Matrix& generators, const Matrix& extras,
+                                            const Visitor& proto, int threads) {
+    return run_per_first_index(first_index_count(generators), proto, threads,
+                               [&](int i, Visitor& v) {
+                                   for_each_facet_plane(generators, extras, i, i + 1, v);
+                               });
+}
+
+// The margin accumulator of the plane-wise enumeration: extras column 0 is the offset c - p.
+// Per leaf j, with a = (u_j, v_j): d_S = (sum_l |a x p_l| - |a x o|) / |a|.
+struct PlaneMarginAccumulator {
+    double min_d = std::numeric_limits<double>::infinity();
+    double min_abs_d = std::numeric_limits<double>::infinity();
+    std::int64_t facets = 0;
+
+    void operator()(const FacetPlane& pl) {
+        const double* u = pl.u;
+        const double* v = pl.v;
+        const double ou = pl.eu[0], ov = pl.ev[0];
+        const int m = pl.columns;
+        for (int j = pl.leaf_begin; j < pl.leaf_end; ++j) {
+            const double au = u[j], av = v[j];
+            const double r = std::sqrt(au * au + av * av);
+            if (!(r > kRankTolerance * pl.column_norms[j])) continue;
+            // Four partial sums so that the compiler can vectorise without reassociating.
+            double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+            int l = 0;
+            for (; l + 4 <= m; l += 4) {
+                s0 += std::abs(au * v[l] - av * u[l]);
+                s1 += std::abs(au * v[l + 1] - av * u[l + 1]);
+                s2 += std::abs(au * v[l + 2] - av * u[l + 2]);
+                s3 += std::abs(au * v[l + 3] - av * u[l + 3]);
+            }
+            for (; l < m; ++l) s0 += std::abs(au * v[l] - av * u[l]);
+            const double d = ((s0 + s1) + (s2 + s3) - std::abs(au * ov - av * ou)) / r;
+            min_d = std::min(min_d, d);
+            min_abs_d = std::min(min_abs_d, std::abs(d));
+            ++facets;
+        }
+    }
+    void merge(const PlaneMarginAccumulator& other) {
+        min_d = std::min(min_d, other.min_d);
+        min_abs_d = std::min(min_abs_d, other.min_abs_d);
+        facets += other.facets;
+    }
+    // Same convention as MarginAccumulator::toolbox_margin.
+    double toolbox_margin() const {
+        if (facets == 0) return 0.0;
+        const double value = (min_d >= 0.0) ? min_d : -min_abs_d;
+        return std::abs(value) < kZeroMargin ? 0.0 : value;
+    }
+};
 
 // The two numbers a facet enumeration yields for a point p and zonotope (c, generators):
 // the least d_S and the least |d_S|, with d_S = sum_j |xi_S . g_j| - |xi_S . (c - p)|.
@@ -162,5 +339,10 @@ struct MarginAccumulator {
 // Margin of point p in the zonotope with centre c and generators (columns), toolbox convention.
 double zonotope_margin(const Matrix& generators, const Vector& centre, const Vector& point,
                        int threads = 1);
+
+// The same margin by the plane-wise enumeration (equal up to rounding; much faster when the
+// zonotope has many generators). threads <= 0 uses every hardware thread.
+double zonotope_margin_planes(const Matrix& generators, const Vector& centre, const Vector& point,
+                              int threads = 0);
 
 }  // namespace quadcap

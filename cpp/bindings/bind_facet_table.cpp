@@ -1,0 +1,62 @@
+// Registration only: facet tables (logic in facet_table.hpp).
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <memory>
+
+#include "bounds.hpp"
+#include "quadcap/facet_table.hpp"
+
+namespace py = pybind11;
+using quadcap::FacetTable;
+using quadcap::Matrix;
+using quadcap::Vector;
+using quadcap_bindings::Bounds;
+using quadcap_bindings::per_rotor;
+
+void bind_facet_table(py::module_& m) {
+    py::class_<FacetTable>(m, "FacetTable",
+                           "Exact margins under rotor damage k in [0, 1]^m (SPEC 4.4).")
+        .def_static(
+            "recovery",
+            [](const Matrix& a, const Matrix& b, const Matrix& bf, const Bounds& lo,
+               const Bounds& hi, const Vector& g, double t, int steps, int threads,
+               std::int64_t max_rows) {
+                const Vector f_min = per_rotor(lo, bf.cols()), f_max = per_rotor(hi, bf.cols());
+                py::gil_scoped_release release;
+                return std::make_unique<FacetTable>(a, b, bf, f_min, f_max, g, t, steps, threads,
+                                                    max_rows);
+            },
+            py::arg("A"), py::arg("B"), py::arg("B_f"), py::arg("f_min"), py::arg("f_max"),
+            py::arg("G"), py::arg("T"), py::arg("N"), py::arg("threads") = 0,
+            py::arg("max_rows") = quadcap::kDefaultMaxRows,
+            "Table of rho_T(k) for x' = A x + B (B_f diag(k) f - G).")
+        .def_static(
+            "acai",
+            [](const Matrix& bf, const Bounds& lo, const Bounds& hi, const Vector& g) {
+                return std::make_unique<FacetTable>(bf, per_rotor(lo, bf.cols()),
+                                                    per_rotor(hi, bf.cols()), g);
+            },
+            py::arg("B_f"), py::arg("f_min"), py::arg("f_max"), py::arg("G"),
+            "Table of ACAI(k) of G in {B_f diag(k) f}.")
+        .def("margin", &FacetTable::margin, py::arg("k"),
+             "Toolbox-convention margin at rotor health k (equals the direct recomputation).")
+        .def(
+            "margins",
+            [](const FacetTable& t, const Matrix& k) {
+                py::gil_scoped_release release;
+                return t.margins(k);
+            },
+            py::arg("k"), "margin for each row of k (cases x m).")
+        .def_property_readonly("size", &FacetTable::size, "distinct rows kept")
+        .def_property_readonly("subsets", &FacetTable::subsets, "C(M, n-1), all subsets")
+        .def_property_readonly("full_rank_subsets", &FacetTable::full_rank_subsets,
+                               "subsets of full rank at k = 1 (rows before merging)")
+        .def_property_readonly("rotors", &FacetTable::rotors)
+        .def_property_readonly("dimension", &FacetTable::dimension)
+        .def_property_readonly("weights", &FacetTable::weights, "W (size x m)")
+        .def_property_readonly("centre_weights", &FacetTable::centre_weights, "a (size x m)")
+        .def_property_readonly("centre_offsets", &FacetTable::centre_offsets, "b (size)")
+        .def("__len__", &FacetTable::size);
+}
