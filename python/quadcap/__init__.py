@@ -1,17 +1,20 @@
 """quadcap: flight-control capability of multicopters with damaged rotors.
 
 The compiled kernels are exposed as they are (their docstrings carry the contract):
-`acai`, `acai_batch`, `signed_distance`, `kalman_rank`.
+`acai`, `acai_batch`, `signed_distance`, `kalman_rank`. `recovery_degree` (rho_T, SPEC 4.3) checks
+its arguments in Python first; `FacetTable` gives exact margins under rotor damage (SPEC 4.4).
 """
 
 from quadcap._core import acai, acai_batch, kalman_rank, signed_distance
 from quadcap.airframe import Airframe, Rotor
 from quadcap.config import ConfigError, airframe_preset, load_config
+from quadcap.recovery import FacetTable, recovery_degree
 
 __version__ = "0.1.0"
 __all__ = [
     "Airframe",
     "ConfigError",
+    "FacetTable",
     "Rotor",
     "__version__",
     "acai",
@@ -19,5 +22,6 @@ __all__ = [
     "airframe_preset",
     "kalman_rank",
     "load_config",
+    "recovery_degree",
     "signed_distance",
 ]

@@ -1,0 +1,167 @@
+"""Recovery-region degree of controllability rho_T (SPEC 4.3) and facet tables (SPEC 4.4).
+
+rho_T is the toolbox-convention margin (SPEC 4.2) of the origin in the set of states that
+piecewise-constant admissible inputs on N steps of T/N bring back to the origin at T. The
+enumeration runs in C++ (`quadcap._core`) on every core with the GIL released; this module adds
+the argument checks that need Python (types, the subset-count guard) and the airframe helpers.
+
+`FacetTable` precomputes, once per airframe and (T, N), everything the margin needs as a
+function of rotor health k in [0, 1]^m; `table.margin(k)` then equals the direct recomputation
+(`recovery_degree` with B_f diag(k)) for every k, zeros in k and outside points included.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from quadcap import _core
+from quadcap.airframe import Airframe
+from quadcap.config import ConfigError, check_number
+
+FacetTable = _core.FacetTable
+
+# Default horizon and step count (README, Method notes): T matches the paper's 0.8 s controller
+# check (SPEC 6.2); N = 8 is within about 1.3 % of the N -> infinity value for the paper
+# quadrotor and a power of two, so that N -> 2N refinements are nested.
+DEFAULT_HORIZON = 0.8
+DEFAULT_STEPS = 8
+
+# Above this many subsets an enumeration takes minutes to hours: refuse unless asked.
+LARGE_SUBSETS = 1e9
+# Measured throughput of the plane-wise enumeration on one core (generic systems; structured
+# airframes prune most subtrees and run several times faster).
+_SUBSETS_PER_SECOND = 1.2e7
+
+
+def _matrix(value: Any, name: str, ndim: int) -> np.ndarray:
+    try:
+        out = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        text = repr(value)
+        raise ConfigError(f"{name}: expected numbers, got {text[:40]}") from None
+    if out.ndim != ndim:
+        want = "a matrix" if ndim == 2 else "a vector"
+        raise ConfigError(f"{name}: expected {want}, got an array of shape {out.shape}")
+    return out
+
+
+def _bounds(value: Any, name: str) -> float | np.ndarray:
+    if np.ndim(value) == 0:
+        return check_number(value, name)
+    return _matrix(value, name, 1)
+
+
+def subset_count(states: int, rotors: int, steps: int) -> int:
+    """C(N m, n - 1): the subsets an N-step recovery enumeration visits (before pruning)."""
+    return math.comb(steps * rotors, states - 1)
+
+
+def estimated_seconds(subsets: float, threads: int = 2) -> float:
+    """Rough upper estimate of the enumeration time on `threads` cores."""
+    return subsets / (_SUBSETS_PER_SECOND * max(threads, 1))
+
+
+def check_subset_count(states: int, rotors: int, steps: int, allow_large: bool) -> int:
+    """The subset count, or ConfigError (naming N, with the count and a hint) when it is above
+    LARGE_SUBSETS and allow_large is not set."""
+    count = subset_count(states, rotors, steps)
+    if count > LARGE_SUBSETS and not allow_large:
+        hours = estimated_seconds(count) / 3600
+        raise ConfigError(
+            f"N: {steps} steps x {rotors} rotors gives C({steps * rotors}, {states - 1}) = "
+            f"{count:,} subsets (roughly {hours:.1f} h or more); use a smaller N, or pass "
+            "allow_large=True (CLI: --allow-large) to run it anyway"
+        )
+    return count
+
+
+def _check_horizon(horizon: Any, steps: Any) -> tuple[float, int]:
+    t = check_number(horizon, "T", positive=True)
+    n = check_number(steps, "N", integer=True, minimum=1)
+    return t, int(n)
+
+
+def recovery_degree(
+    A: Any,  # noqa: N803 - the field's names
+    B: Any,  # noqa: N803
+    B_f: Any,  # noqa: N803
+    f_min: Any,
+    f_max: Any,
+    G: Any,  # noqa: N803
+    T: Any,  # noqa: N803
+    N: Any,  # noqa: N803
+    *,
+    threads: int = 0,
+    allow_large: bool = False,
+) -> float:
+    """rho_T of x' = A x + B (B_f f - G), f in [f_min, f_max], with N zero-order-hold steps of
+    T/N: the toolbox-convention margin of the origin in the recoverable set (positive inside, as
+    `quadcap.acai`). f_min / f_max are scalars or one value per rotor (column of B_f).
+    threads <= 0 uses every core. Refuses more than 1e9 subsets unless allow_large."""
+    t, n = _check_horizon(T, N)
+    a, b, bf = _matrix(A, "A", 2), _matrix(B, "B", 2), _matrix(B_f, "B_f", 2)
+    g = _matrix(G, "G", 1)
+    if a.shape[0] >= 1 and bf.shape[1] >= 1:
+        check_subset_count(a.shape[0], bf.shape[1], n, allow_large)
+    return float(
+        _core.recovery_degree(
+            a, b, bf, _bounds(f_min, "f_min"), _bounds(f_max, "f_max"), g, t, n, threads=threads
+        )
+    )
+
+
+def recovery_system(
+    airframe: Airframe,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, B_f, f_min, f_max, G) of the airframe's hover linearisation (SPEC 3), full model."""
+    a, b = airframe.hover_linearisation()
+    return a, b, airframe.B_f, airframe.f_min, airframe.f_max, airframe.hover_point
+
+
+def airframe_recovery_degree(
+    airframe: Airframe,
+    horizon: float = DEFAULT_HORIZON,
+    steps: int = DEFAULT_STEPS,
+    *,
+    threads: int = 0,
+    allow_large: bool = False,
+) -> float:
+    """rho_T of the airframe at hover (its efficiencies applied)."""
+    return recovery_degree(
+        *recovery_system(airframe), horizon, steps, threads=threads, allow_large=allow_large
+    )
+
+
+def recovery_table(
+    airframe: Airframe,
+    horizon: float = DEFAULT_HORIZON,
+    steps: int = DEFAULT_STEPS,
+    *,
+    threads: int = 0,
+    allow_large: bool = False,
+) -> Any:
+    """FacetTable of rho_T(k) for the airframe (k scales each rotor's column of B_f)."""
+    t, n = _check_horizon(horizon, steps)
+    a, b, bf, lo, hi, g = recovery_system(airframe)
+    check_subset_count(a.shape[0], bf.shape[1], n, allow_large)
+    return FacetTable.recovery(a, b, bf, lo, hi, g, t, n, threads=threads)
+
+
+def acai_table(airframe: Airframe) -> Any:
+    """FacetTable of ACAI(k) for the airframe."""
+    return FacetTable.acai(airframe.B_f, airframe.f_min, airframe.f_max, airframe.hover_point)
+
+
+def check_health(k: Any, rotors: int, name: str = "k") -> np.ndarray:
+    """Rotor health as a (cases x m) array in [0, 1], or ConfigError naming the bad value."""
+    arr = np.atleast_2d(_matrix(k, name, np.ndim(k) if np.ndim(k) in (1, 2) else 2))
+    if arr.shape[1] != rotors:
+        raise ConfigError(f"{name}: expected {rotors} values per case, got {arr.shape[1]}")
+    bad = ~((arr >= 0.0) & (arr <= 1.0))
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise ConfigError(f"{name}: rotor health must be in [0, 1], got {arr[i, j]} (rotor {j + 1})")
+    return arr
