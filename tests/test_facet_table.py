@@ -6,10 +6,9 @@ import itertools
 
 import numpy as np
 import pytest
+import quadcap
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import quadcap
 from quadcap.recovery import acai_table, recovery_system, recovery_table
 
 
@@ -69,8 +68,9 @@ def test_acai_table_single_and_double_failures():
     af = quadcap.airframe_preset("hexa-pnpnpn")
     table = acai_table(af)
     assert table.margin(np.ones(6)) == pytest.approx(1.4861, abs=1e-4)  # Du et al., JGCD 2015
-    for failed in itertools.chain(itertools.combinations(range(6), 1),
-                                  itertools.combinations(range(6), 2)):
+    for failed in itertools.chain(
+        itertools.combinations(range(6), 1), itertools.combinations(range(6), 2)
+    ):
         k = np.ones(6)
         k[list(failed)] = 0.0
         assert table.margin(k) == pytest.approx(

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import quadcap
 import reference_recovery as ref
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import quadcap
 from quadcap import _core
 from quadcap.recovery import airframe_recovery_degree, recovery_system, subset_count
 
@@ -68,10 +67,14 @@ def test_plane_enumeration_matches_reference_margin(seed, n, count):
 def test_plane_enumeration_handles_rank_deficient_generators():
     rng = np.random.default_rng(3)
     base = rng.normal(size=(4, 3))
-    gens = np.hstack([base, base[:, :1] * 2.0, (base @ [1.0, -1.0, 0.5])[:, None], rng.normal(size=(4, 2))])
+    gens = np.hstack(
+        [base, base[:, :1] * 2.0, (base @ [1.0, -1.0, 0.5])[:, None], rng.normal(size=(4, 2))]
+    )
     centre = rng.normal(size=4) * 0.1
-    assert close(_core.zonotope_margin(gens, centre, np.zeros(4)),
-                 ref.zonotope_margin(gens, centre, np.zeros(4)))
+    assert close(
+        _core.zonotope_margin(gens, centre, np.zeros(4)),
+        ref.zonotope_margin(gens, centre, np.zeros(4)),
+    )
 
 
 @pytest.mark.parametrize("steps", [1, 2, 3])
@@ -112,9 +115,12 @@ def test_sign_convention_matches_acai():
     )
     assert close(rho, 2.0 * acai)
     weak = af.with_efficiency([0.3] * 6)
-    assert quadcap.recovery_degree(
-        np.zeros((4, 4)), np.eye(4), weak.B_f, af.f_min, af.f_max, af.hover_point, 1.0, 1
-    ) < 0
+    assert (
+        quadcap.recovery_degree(
+            np.zeros((4, 4)), np.eye(4), weak.B_f, af.f_min, af.f_max, af.hover_point, 1.0, 1
+        )
+        < 0
+    )
 
 
 def test_subset_count():

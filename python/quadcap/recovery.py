@@ -163,5 +163,7 @@ def check_health(k: Any, rotors: int, name: str = "k") -> np.ndarray:
     bad = ~((arr >= 0.0) & (arr <= 1.0))
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        raise ConfigError(f"{name}: rotor health must be in [0, 1], got {arr[i, j]} (rotor {j + 1})")
+        raise ConfigError(
+            f"{name}: rotor health must be in [0, 1], got {arr[i, j]} (rotor {j + 1})"
+        )
     return arr

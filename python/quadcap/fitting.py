@@ -1,0 +1,418 @@
+"""rho_hat: the paper's curve fits of the degree of controllability against rotor damage
+(SPEC 6.1, the paper's table 2 and eqs. 24-25), and a better surrogate beside them.
+
+Samples: rotor health k uniform in [lo, hi]^m (seeded), tau = prod k_i (eq. 24), and the exact
+margin of each k from a facet table (SPEC 4.4): rho_T by default, or ACAI. The paper's
+definition makes rho >= 0 (an infimum of norms), so negative toolbox margins (hover impossible)
+are clipped to 0 before fitting unless clip=False; the raw margins are kept.
+
+Families, each scored by SSE and R^2 on all samples (as in the paper's table 2) and on held-out
+samples (k-fold cross-validation: every sample predicted by a fit that did not see it):
+- quadratic           rho(tau) = a tau^2 + b tau + c                      coefficients a, b, c
+- double_exponential  rho(tau) = a e^(b tau) + c e^(d tau)                 a, b, c, d
+- fourier2            rho(tau) = a0 + a1 cos(w tau) + b1 sin(w tau)
+                                 + a2 cos(2 w tau) + b2 sin(2 w tau)       a0, a1, b1, a2, b2, w
+- multilinear         rho(k) by multilinear interpolation of exact (clipped) margins on the
+                      regular grid levels^m over the sampling box (a function of every k_i, not
+                      of tau; no sample is used to build it, so all of them are held out)
+
+HDF5 layout of `quadcap fit-rho -o FILE` (what the simulation reads as its rho_hat):
+    /                  attrs config (validated YAML), quadcap_version, seed, created
+    /settings          attrs measure, horizon_s, steps, k_low, k_high, samples, clip, folds,
+                       grid_levels, table_rows, table_full_rank_subsets, table_subsets
+    /samples/k         (S, m) rotor health;  /samples/tau (S,) prod k
+    /samples/margin    (S,) exact toolbox margin;  /samples/rho (S,) the fitted values
+    /fits/<family>     attrs formula, variable ("tau" or "k"), sse, r2, sse_heldout,
+                       r2_heldout, converged, message; dataset coefficients (attr names, in
+                       the order of the formulas above; NaN when the fit failed)
+    /fits/multilinear  dataset coefficients: node values, shape (levels,) * m, axis i = rotor i;
+                       dataset grid: the node coordinates (levels,), shared by every axis
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+from scipy.interpolate import RegularGridInterpolator
+
+from quadcap.config import ConfigError
+
+PAPER_FAMILIES = ("quadratic", "double_exponential", "fourier2")
+SURROGATE = "multilinear"
+FORMULAS = {
+    "quadratic": "a*tau**2 + b*tau + c",
+    "double_exponential": "a*exp(b*tau) + c*exp(d*tau)",
+    "fourier2": "a0 + a1*cos(w*tau) + b1*sin(w*tau) + a2*cos(2*w*tau) + b2*sin(2*w*tau)",
+    "multilinear": "multilinear interpolation of coefficients on grid^m at k",
+}
+NAMES = {
+    "quadratic": ("a", "b", "c"),
+    "double_exponential": ("a", "b", "c", "d"),
+    "fourier2": ("a0", "a1", "b1", "a2", "b2", "w"),
+}
+# The paper's exponential fit (eq. 25), one of the starting points.
+PAPER_EXPONENTIAL = (-1.304, -9.793, 1.161, 0.9444)
+
+DEFAULT_K_RANGE = (0.6, 1.0)
+DEFAULT_FOLDS = 5
+# Grid levels per rotor: 9 (8 intervals over the box), fewer when 9^m nodes would exceed
+# MAX_GRID_NODES (the simulation reads levels^m coefficients).
+MAX_GRID_LEVELS = 9
+MAX_GRID_NODES = 10_000
+
+
+@dataclass(frozen=True)
+class Fit:
+    family: str
+    coefficients: np.ndarray  # NaN when the fit failed
+    sse: float  # on all samples (nan when failed)
+    r2: float
+    sse_heldout: float
+    r2_heldout: float
+    converged: bool = True
+    message: str = ""
+    grid: np.ndarray | None = None  # multilinear only
+
+    @property
+    def formula(self) -> str:
+        return FORMULAS[self.family]
+
+    @property
+    def variable(self) -> str:
+        return "k" if self.family == SURROGATE else "tau"
+
+    def as_dict(self) -> dict[str, Any]:
+        def num(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        out: dict[str, Any] = {
+            "sse": num(self.sse),
+            "r2": num(self.r2),
+            "coefficients": [num(c) for c in np.ravel(self.coefficients)],
+            "sse_heldout": num(self.sse_heldout),
+            "r2_heldout": num(self.r2_heldout),
+            "variable": self.variable,
+        }
+        if not self.converged:
+            out["message"] = self.message
+        if self.grid is not None:
+            out["grid"] = [float(g) for g in self.grid]
+            out["shape"] = list(np.shape(self.coefficients))
+        return out
+
+
+@dataclass
+class FitResult:
+    k: np.ndarray
+    tau: np.ndarray
+    margin: np.ndarray
+    rho: np.ndarray
+    fits: dict[str, Fit] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------- the families
+
+
+def quadratic(tau: np.ndarray, a: float, b: float, c: float) -> np.ndarray:
+    return a * tau**2 + b * tau + c
+
+
+def double_exponential(tau: np.ndarray, a: float, b: float, c: float, d: float) -> np.ndarray:
+    return a * np.exp(b * tau) + c * np.exp(d * tau)
+
+
+def fourier2(
+    tau: np.ndarray, a0: float, a1: float, b1: float, a2: float, b2: float, w: float
+) -> np.ndarray:
+    return (
+        a0
+        + a1 * np.cos(w * tau)
+        + b1 * np.sin(w * tau)
+        + a2 * np.cos(2 * w * tau)
+        + b2 * np.sin(2 * w * tau)
+    )
+
+
+MODELS: dict[str, Callable[..., np.ndarray]] = {
+    "quadratic": quadratic,
+    "double_exponential": double_exponential,
+    "fourier2": fourier2,
+}
+
+
+def predict(fit: Fit, tau: np.ndarray, k: np.ndarray | None = None) -> np.ndarray:
+    """rho_hat of a fit at tau (or, for the multilinear surrogate, at k: cases x m)."""
+    if fit.family == SURROGATE:
+        if k is None or fit.grid is None:
+            raise ValueError("multilinear: needs k (cases x m)")
+        return multilinear_predict(fit.grid, fit.coefficients, k)
+    return MODELS[fit.family](np.asarray(tau, float), *fit.coefficients)
+
+
+def _sse(pred: np.ndarray, rho: np.ndarray) -> float:
+    return float(np.sum((pred - rho) ** 2))
+
+
+def _r2(sse: float, rho: np.ndarray) -> float:
+    sst = float(np.sum((rho - rho.mean()) ** 2))
+    return 1.0 - sse / sst if sst > 0 else (1.0 if sse == 0 else float("nan"))
+
+
+def _curve_fit(model: Callable[..., np.ndarray], tau, rho, start) -> np.ndarray | None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            p, _ = scipy.optimize.curve_fit(model, tau, rho, p0=start, maxfev=20000)
+        except (RuntimeError, ValueError, scipy.optimize.OptimizeWarning, FloatingPointError):
+            return None
+    if not np.all(np.isfinite(p)) or not np.all(np.isfinite(model(tau, *p))):
+        return None
+    return np.asarray(p, float)
+
+
+def _best(model, tau, rho, starts) -> np.ndarray | None:
+    best, best_sse = None, math.inf
+    for start in starts:
+        p = _curve_fit(model, tau, rho, start)
+        if p is not None:
+            s = _sse(model(tau, *p), rho)
+            if s < best_sse:
+                best, best_sse = p, s
+    return best
+
+
+def fit_family(family: str, tau: np.ndarray, rho: np.ndarray) -> np.ndarray | None:
+    """Least-squares coefficients of one family, or None when no start converged."""
+    tau, rho = np.asarray(tau, float), np.asarray(rho, float)
+    if family == "quadratic":
+        if len(tau) < 3:
+            return None
+        return np.polyfit(tau, rho, 2)
+    if family == "double_exponential":
+        top = float(np.max(np.abs(rho))) or 1.0
+        starts = [
+            PAPER_EXPONENTIAL,
+            (-top, -10.0, top, 0.5),
+            (-top, -3.0, top, 0.1),
+            (top, 1.0, -top, -5.0),
+            (float(np.mean(rho)), 0.1, 0.0, 0.0),
+        ]
+        return _best(double_exponential, tau, rho, starts)
+    if family == "fourier2":
+        # Linear in everything but w: scan w, solve the linear least squares, then refine.
+        span = max(float(np.ptp(tau)), 1e-6)
+        scanned: list[tuple[float, tuple[float, ...]]] = []
+        for w in np.linspace(0.2, 4.0 * math.pi, 40) / span:
+            basis = np.column_stack(
+                [np.ones_like(tau)] + [f(j * w * tau) for j in (1, 2) for f in (np.cos, np.sin)]
+            )
+            coef, *_ = np.linalg.lstsq(basis, rho, rcond=None)
+            scanned.append((_sse(basis @ coef, rho), (*(float(c) for c in coef), float(w))))
+        scanned.sort(key=lambda s: s[0])
+        return _best(fourier2, tau, rho, [s for _, s in scanned[:4]])
+    raise ValueError(f"family: expected one of {', '.join(MODELS)}, got {family!r}")
+
+
+def _folds(count: int, folds: int, rng: np.random.Generator) -> list[np.ndarray]:
+    order = rng.permutation(count)
+    return [order[i::folds] for i in range(folds)]
+
+
+def score_family(family: str, tau: np.ndarray, rho: np.ndarray, folds: list[np.ndarray]) -> Fit:
+    """Fit on all samples (SSE, R^2 as in the paper) and cross-validate on `folds`."""
+    coef = fit_family(family, tau, rho)
+    nan = np.full(len(NAMES[family]), np.nan)
+    if coef is None:
+        return Fit(family, nan, math.nan, math.nan, math.nan, math.nan, False, "did not converge")
+    sse = _sse(MODELS[family](tau, *coef), rho)
+    held = np.empty_like(rho)
+    ok = True
+    for fold in folds:
+        train = np.setdiff1d(np.arange(len(rho)), fold)
+        c = fit_family(family, tau[train], rho[train])
+        if c is None:
+            ok = False
+            break
+        held[fold] = MODELS[family](tau[fold], *c)
+    sse_ho = _sse(held, rho) if ok else math.nan
+    return Fit(
+        family,
+        coef,
+        sse,
+        _r2(sse, rho),
+        sse_ho,
+        _r2(sse_ho, rho) if ok else math.nan,
+        True,
+        "" if ok else "a cross-validation fold did not converge",
+    )
+
+
+# ---------------------------------------------------------------- the multilinear surrogate
+
+
+def multilinear_grid(lo: float, hi: float, levels: int) -> np.ndarray:
+    return np.linspace(lo, hi, levels)
+
+
+def multilinear_predict(grid: np.ndarray, values: np.ndarray, k: np.ndarray) -> np.ndarray:
+    m = np.ndim(values)
+    interp = RegularGridInterpolator(
+        (grid,) * m, values, method="linear", bounds_error=False, fill_value=None
+    )
+    return np.asarray(interp(np.atleast_2d(k)), float)
+
+
+def multilinear_surrogate(
+    margin: Callable[[np.ndarray], np.ndarray],
+    rotors: int,
+    k_range: tuple[float, float],
+    levels: int,
+    clip: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(grid, node values of shape (levels,) * rotors) from exact margins at the grid nodes."""
+    grid = multilinear_grid(k_range[0], k_range[1], levels)
+    nodes = np.array(np.meshgrid(*([grid] * rotors), indexing="ij")).reshape(rotors, -1).T
+    values = margin(nodes)
+    if clip:
+        values = np.maximum(values, 0.0)
+    return grid, values.reshape((levels,) * rotors)
+
+
+# ---------------------------------------------------------------- the whole run
+
+
+def default_grid_levels(rotors: int) -> int:
+    return max(2, min(MAX_GRID_LEVELS, int(math.floor(MAX_GRID_NODES ** (1.0 / rotors) + 1e-9))))
+
+
+def resolve_grid_levels(rotors: int, grid_levels: int | None) -> int:
+    """The grid levels per rotor (the default when None), or ConfigError."""
+    levels = default_grid_levels(rotors) if grid_levels is None else grid_levels
+    most = max(2, int(math.floor((100 * MAX_GRID_NODES) ** (1 / rotors) + 1e-9)))
+    if not 2 <= levels <= most:
+        raise ConfigError(f"grid-levels: expected 2 to {most} for {rotors} rotors, got {levels}")
+    return levels
+
+
+def check_k_range(k_range: tuple[float, float], name: str = "k-range") -> tuple[float, float]:
+    lo, hi = (float(x) for x in k_range)
+    for end, x in (("LO", lo), ("HI", hi)):
+        if not (0.0 <= x <= 1.0):
+            raise ConfigError(f"{name}: {end} must be in [0, 1], got {x}")
+    if not lo < hi:
+        raise ConfigError(f"{name}: expected LO < HI, got {lo} {hi}")
+    return lo, hi
+
+
+def sample_health(
+    rng: np.random.Generator, samples: int, rotors: int, k_range: tuple[float, float]
+) -> np.ndarray:
+    lo, hi = check_k_range(k_range)
+    return rng.uniform(lo, hi, size=(samples, rotors))
+
+
+def fit_rho(
+    margin: Callable[[np.ndarray], np.ndarray],
+    rotors: int,
+    *,
+    samples: int,
+    seed: int,
+    k_range: tuple[float, float] = DEFAULT_K_RANGE,
+    clip: bool = True,
+    folds: int = DEFAULT_FOLDS,
+    grid_levels: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> FitResult:
+    """Samples, exact margins (margin(k) for k: cases x m), the three paper families and the
+    multilinear surrogate. progress(count) is called as samples are evaluated."""
+    if samples < 10:
+        raise ConfigError(f"samples: expected at least 10, got {samples}")
+    if not 2 <= folds <= samples:
+        raise ConfigError(f"folds: expected 2 to {samples}, got {folds}")
+    levels = resolve_grid_levels(rotors, grid_levels)
+    rng = np.random.default_rng(seed)
+    k = sample_health(rng, samples, rotors, k_range)
+    parts = []
+    for chunk in np.array_split(np.arange(samples), max(1, min(samples, 20))):
+        parts.append(np.asarray(margin(k[chunk]), float))
+        if progress is not None:
+            progress(len(chunk))
+    raw = np.concatenate(parts)
+    rho = np.maximum(raw, 0.0) if clip else raw.copy()
+    tau = np.prod(k, axis=1)
+    result = FitResult(k=k, tau=tau, margin=raw, rho=rho)
+    split = _folds(samples, folds, rng)
+    for family in PAPER_FAMILIES:
+        result.fits[family] = score_family(family, tau, rho, split)
+    grid, values = multilinear_surrogate(margin, rotors, k_range, levels, clip)
+    pred = multilinear_predict(grid, values, k)
+    sse = _sse(pred, rho)
+    r2 = _r2(sse, rho)
+    result.fits[SURROGATE] = Fit(SURROGATE, values, sse, r2, sse, r2, grid=grid)
+    return result
+
+
+def write_fit_results(f: Any, result: FitResult, settings: dict[str, Any]) -> None:
+    """Writes the layout of the module docstring into an open results file (quadcap.io)."""
+    from quadcap.io import write_series
+
+    units = str(settings.get("units", ""))
+    g = f.create_group("settings")
+    for key, value in settings.items():
+        g.attrs[key] = value
+    s = f.create_group("samples")
+    write_series(s, "k", result.k, "1 (rotor health)")
+    write_series(s, "tau", result.tau, "1 (prod k)")
+    write_series(s, "margin", result.margin, units)
+    write_series(s, "rho", result.rho, units)
+    fits = f.create_group("fits")
+    for name, fit in result.fits.items():
+        h = fits.create_group(name)
+        h.attrs["formula"] = fit.formula
+        h.attrs["variable"] = fit.variable
+        for key in ("sse", "r2", "sse_heldout", "r2_heldout"):
+            h.attrs[key] = getattr(fit, key)
+        h.attrs["converged"] = fit.converged
+        h.attrs["message"] = fit.message
+        ds = write_series(h, "coefficients", np.asarray(fit.coefficients, float), units)
+        if name in NAMES:
+            ds.attrs["names"] = ",".join(NAMES[name])
+        if fit.grid is not None:
+            write_series(h, "grid", fit.grid, "1 (rotor health)")
+
+
+def plot_fit(result: FitResult, path: str, title: str, ylabel: str) -> None:
+    """rho against tau with the fitted curves (and the surrogate's predictions), as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ax.scatter(result.tau, result.rho, s=10, color="0.3", label="exact")
+    t = np.linspace(float(result.tau.min()), float(result.tau.max()), 300)
+    for name in PAPER_FAMILIES:
+        fit = result.fits[name]
+        if fit.converged:
+            ax.plot(t, predict(fit, t), label=f"{name} (R^2 {fit.r2:.3f})")
+    fit = result.fits[SURROGATE]
+    ax.scatter(
+        result.tau,
+        predict(fit, result.tau, result.k),
+        s=8,
+        marker="x",
+        label=f"{SURROGATE} on k (R^2 {fit.r2:.3f})",
+    )
+    ax.set_xlabel("tau = prod k_i")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, format="png")
+    plt.close(fig)
