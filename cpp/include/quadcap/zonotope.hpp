@@ -155,14 +155,14 @@ std::vector<Visitor> enumerate_facet_normals(const Matrix& generators, const Vis
 
 // One plane: generator l has plane coordinates (u[l], v[l]); extra vector e has (eu[e], ev[e]).
 // Leaves j in [leaf_begin, leaf_end) close facets; j is skipped when its projection is shorter
-// than kRankTolerance * column_norms[j] (rank deficient, SPEC 4.2). basis is the n x 2 orthonormal
-// basis of the plane (column-major), prefix holds the n-2 chosen indices.
+// than kRankTolerance * column_norms[j] (rank deficient, SPEC 4.2). prefix holds the n-2 chosen
+// indices. (The plane's basis in state coordinates is not tracked: margins and facet tables only
+// need projected coordinates, and tracking it would cost a third more per node.)
 struct FacetPlane {
     const double* u;
     const double* v;
     const double* eu;
     const double* ev;
-    const double* basis;
     const double* column_norms;
     int n;
     int columns;
@@ -190,10 +190,8 @@ void for_each_facet_plane(const Matrix& generators, const Matrix& extras, int fi
 
     // Per depth d: coordinates in the complement of the first d chosen columns ((n-d) rows).
     std::vector<RowMatrix> p(depth_total + 1), q(depth_total + 1);
-    std::vector<SmallMatrix> c(depth_total + 1);
     p[0] = generators;
     q[0] = extras;
-    c[0] = SmallMatrix::Identity(n, n);
     for (int d = 1; d <= depth_total; ++d) {
         p[d].resize(n - d, m);
         q[d].resize(n - d, e);
@@ -201,8 +199,16 @@ void for_each_facet_plane(const Matrix& generators, const Matrix& extras, int fi
     Eigen::RowVectorXd wp(m), wq(e);
     Subset prefix{};
     auto plane = [&](int d, int begin, int end) {
-        FacetPlane pl{p[d].row(0).data(), p[d].row(1).data(), q[d].row(0).data(),
-                      q[d].row(1).data(), c[d].data(), norms.data(), n, m, e, begin, end,
+        FacetPlane pl{p[d].row(0).data(),
+                      p[d].row(1).data(),
+                      e > 0 ? q[d].row(0).data() : nullptr,
+                      e > 0 ? q[d].row(1).data() : nullptr,
+                      norms.data(),
+                      n,
+                      m,
+                      e,
+                      begin,
+                      end,
                       &prefix};
         visit(static_cast<const FacetPlane&>(pl));
     };
@@ -223,23 +229,26 @@ void for_each_facet_plane(const Matrix& generators, const Matrix& extras, int fi
         }
         const int j = next[d]++;
         const int k = n - d;  // rows at this depth
-        const SmallVector a = p[d].col(j);
+        const auto a = p[d].col(j);
         const double an = a.norm();
         if (!(an > kRankTolerance * norms(j))) continue;  // in the span so far: prune subtree
         // Householder reflection H = I - s u u^T maps a onto a multiple of e1; rows 2.. of H x
         // are x's coordinates in the complement of the chosen columns plus j.
-        SmallVector u = a;
-        u(0) += (a(0) >= 0 ? an : -an);
-        const double s = 2.0 / u.squaredNorm();
-        wp.noalias() = u.transpose() * p[d];
-        for (int r = 0; r < k - 1; ++r) p[d + 1].row(r) = p[d].row(r + 1) - (s * u(r + 1)) * wp;
+        std::array<double, kMaxDim> u{};
+        for (int r = 0; r < k; ++r) u[r] = a(r);
+        u[0] += (u[0] >= 0 ? an : -an);
+        double u2 = 0.0;
+        for (int r = 0; r < k; ++r) u2 += u[r] * u[r];
+        const double s = 2.0 / u2;
+        wp.setZero();
+        for (int r = 0; r < k; ++r) wp += u[r] * p[d].row(r);
+        for (int r = 0; r < k - 1; ++r) p[d + 1].row(r) = p[d].row(r + 1) - (s * u[r + 1]) * wp;
         if (e > 0) {
-            wq.noalias() = u.transpose() * q[d];
+            wq.setZero();
+            for (int r = 0; r < k; ++r) wq += u[r] * q[d].row(r);
             for (int r = 0; r < k - 1; ++r)
-                q[d + 1].row(r) = q[d].row(r + 1) - (s * u(r + 1)) * wq;
+                q[d + 1].row(r) = q[d].row(r + 1) - (s * u[r + 1]) * wq;
         }
-        const SmallVector cu = c[d] * u;
-        c[d + 1] = c[d].rightCols(k - 1) - s * cu * u.tail(k - 1).transpose();
         prefix[d] = j;
         if (d + 1 == depth_total) {
             plane(d + 1, j + 1, m);
@@ -254,10 +263,10 @@ void for_each_facet_plane(const Matrix& generators, const Matrix& extras, int fi
 template <class Visitor>
 std::vector<Visitor> enumerate_facet_planes(const Matrix& generators, const Matrix& extras,
                                             const Visitor& proto, int threads) {
-    return run_per_first_index(first_index_count(generators), proto, threads,
-                               [&](int i, Visitor& v) {
-                                   for_each_facet_plane(generators, extras, i, i + 1, v);
-                               });
+    return run_per_first_index(
+        first_index_count(generators), proto, threads, [&](int i, Visitor& v) {
+            for_each_facet_plane(generators, extras, i, i + 1, v);
+        });
 }
 
 // The margin accumulator of the plane-wise enumeration: extras column 0 is the offset c - p.
