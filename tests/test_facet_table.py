@@ -99,6 +99,9 @@ def test_random_recovery_tables_equal_direct(seed, n, p, extra, steps):
     cases = health_cases(rng, m, 8)
     direct = [quadcap.recovery_degree(a, b, bf * k, lo, hi, g, 0.7, steps) for k in cases]
     assert_equal_margins(table.margins(cases), direct)
+    np.testing.assert_allclose(
+        table.clipped_margins(cases), np.maximum(direct, 0.0), rtol=1e-9, atol=1e-10
+    )
 
 
 def test_table_does_not_depend_on_threads():
@@ -126,3 +129,33 @@ def test_row_limit_is_reported():
     a, b, bf, lo, hi, g = recovery_system(quadcap.airframe_preset("hexa-pnpnpn"))
     with pytest.raises(ValueError, match=r"facet table: more than 10 distinct rows"):
         quadcap.FacetTable.recovery(a, b, bf, lo, hi, g, 0.8, 2, max_rows=10)
+
+
+@pytest.mark.parametrize(("preset", "steps"), [("paper", 3), ("paper", 5), ("hexa-ppnnpn", 2)])
+def test_clipped_margin_equals_clipped_direct(preset, steps):
+    af = quadcap.airframe_preset(preset)
+    table = recovery_table(af, 0.8, steps)
+    cases = health_cases(np.random.default_rng(5), af.rotor_count, 40)
+    direct = np.maximum([direct_recovery(af, k, 0.8, steps) for k in cases], 0.0)
+    np.testing.assert_allclose(table.clipped_margins(cases), direct, rtol=1e-9, atol=1e-10)
+    assert ((table.clipped_margins(cases) > 0) == (direct > 0)).all()
+    assert table.pieces <= 2 * table.size
+
+
+def test_clipped_acai_tables_equal_clipped_direct():
+    for preset in ("paper", "hexa-pnpnpn", "octo", "coaxial-x8"):
+        af = quadcap.airframe_preset(preset)
+        table = acai_table(af)
+        cases = health_cases(np.random.default_rng(8), af.rotor_count, 60)
+        direct = [quadcap.acai(af.B_f * k, af.f_min, af.f_max, af.hover_point) for k in cases]
+        np.testing.assert_allclose(
+            table.clipped_margins(cases), np.maximum(direct, 0.0), rtol=1e-9, atol=1e-10
+        )
+
+
+def test_paper_pruning():
+    table = recovery_table(quadcap.airframe_preset("paper"), 0.8, 5)
+    # Hover needs every rotor above m g / (4 f_max) = 0.6268: the bound is found exactly.
+    np.testing.assert_allclose(table.health_low, 1.535 * 9.8 / 24, atol=1e-8)
+    assert table.pieces < 2 * table.size
+    assert table.clipped_margin(np.array([1.0, 0.62, 1.0, 1.0])) == 0.0

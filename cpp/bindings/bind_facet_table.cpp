@@ -49,6 +49,21 @@ void bind_facet_table(py::module_& m) {
                 return t.margins(k);
             },
             py::arg("k"), "margin for each row of k (cases x m).")
+        .def("clipped_margin", &FacetTable::clipped_margin, py::arg("k"),
+             "max(margin(k), 0) from the pruned affine pieces (the paper's rho >= 0).")
+        .def(
+            "clipped_margins",
+            [](const FacetTable& t, const Matrix& k) {
+                py::gil_scoped_release release;
+                return t.clipped_margins(k);
+            },
+            py::arg("k"), "clipped_margin for each row of k (cases x m).")
+        .def_property_readonly("pieces", &FacetTable::pieces,
+                               "affine pieces kept for clipped_margin (of 2 x size)")
+        .def_property_readonly("health_low", &FacetTable::health_low,
+                               "per-rotor k below which the clipped margin is 0")
+        .def_property_readonly("health_high", &FacetTable::health_high,
+                               "per-rotor k above which the clipped margin is 0")
         .def_property_readonly("size", &FacetTable::size, "distinct rows kept")
         .def_property_readonly("subsets", &FacetTable::subsets, "C(M, n-1), all subsets")
         .def_property_readonly("full_rank_subsets", &FacetTable::full_rank_subsets,

@@ -207,6 +207,147 @@ void FacetTable::build(const Matrix& generators, const std::vector<int>& rotor_o
         masks_.insert(masks_.end(), ms.begin(), ms.end());
         offsets_.push_back(static_cast<std::uint32_t>(masks_.size()));
     }
+    prune();
+}
+
+void FacetTable::prune() {
+    const int m = rotors_;
+    const int stride = m + 1;
+    const std::int64_t count = 2 * rows_;
+    std::vector<double> w(static_cast<std::size_t>(count * stride));
+    double scale = 0.0;
+    for (std::int64_t r = 0; r < rows_; ++r) {
+        const double* row = &data_[r * (2 * m + 1)];
+        for (int sign = 0; sign < 2; ++sign) {  // W.k - (a.k + b) and W.k + (a.k + b)
+            double* piece = &w[(2 * r + sign) * stride];
+            const double s = sign == 0 ? -1.0 : 1.0;
+            for (int i = 0; i < m; ++i) piece[i] = row[i] + s * row[m + i];
+            piece[m] = s * row[2 * m];
+            for (int i = 0; i <= m; ++i) scale = std::max(scale, std::abs(piece[i]));
+        }
+    }
+    const double tolerance = 1e-13 * (scale > 0.0 ? scale : 1.0);
+    low_.fill(0.0);
+    high_.fill(1.0);
+    positive_possible_ = rows_ > 0;
+    // 1. Bounds: for k in the positive set, piece(k) > 0, so w_i k_i > -(c + max of the rest).
+    auto most = [&](const double* piece, int t) {
+        return std::max(piece[t] * low_[t], piece[t] * high_[t]);
+    };
+    for (int sweep = 0; sweep < 50 && positive_possible_; ++sweep) {
+        bool changed = false;
+        for (std::int64_t p = 0; p < count && positive_possible_; ++p) {
+            const double* piece = &w[p * stride];
+            double total = piece[m];
+            for (int t = 0; t < m; ++t) total += most(piece, t);
+            if (total <= 0.0) positive_possible_ = false;
+            for (int i = 0; i < m && positive_possible_; ++i) {
+                const double rest = total - most(piece, i);
+                if (piece[i] > 0.0) {
+                    const double bound = -rest / piece[i];
+                    if (bound > low_[i] + 1e-12) {
+                        low_[i] = bound;
+                        changed = true;
+                    }
+                } else if (piece[i] < 0.0) {
+                    const double bound = rest / -piece[i];
+                    if (bound < high_[i] - 1e-12) {
+                        high_[i] = bound;
+                        changed = true;
+                    }
+                }
+                if (low_[i] > high_[i]) positive_possible_ = false;
+                total = piece[m];
+                for (int t = 0; t < m; ++t) total += most(piece, t);
+            }
+        }
+        if (!changed) break;
+    }
+    // Relax by a hair so that rounding cannot cut off a positive margin above the zero threshold.
+    for (int i = 0; i < m; ++i) {
+        low_[i] = std::max(0.0, low_[i] - 1e-9);
+        high_[i] = std::min(1.0, high_[i] + 1e-9);
+    }
+    piece_data_.clear();
+    pieces_ = 0;
+    if (!positive_possible_) return;
+
+    // 2. Dominance on the box: i <= j everywhere iff max over the box of (i - j) <= 0.
+    auto dominates = [&](std::int64_t i, std::int64_t j) {
+        const double* a = &w[i * stride];
+        const double* b = &w[j * stride];
+        double worst = a[m] - b[m];
+        for (int t = 0; t < m; ++t) {
+            const double dw = a[t] - b[t];
+            worst += std::max(dw * low_[t], dw * high_[t]);
+        }
+        return worst <= tolerance;
+    };
+    // Candidates: the minimal pieces at the box's corners (m <= 10) and at fixed pseudo-random
+    // points in it.
+    std::vector<char> candidate(count, 0);
+    std::array<double, kMaxRotors> k{};
+    auto mark_minimum = [&] {
+        std::int64_t best = -1;
+        double best_value = std::numeric_limits<double>::infinity();
+        for (std::int64_t p = 0; p < count; ++p) {
+            const double* piece = &w[p * stride];
+            double v = piece[m];
+            for (int t = 0; t < m; ++t) v += piece[t] * k[t];
+            if (v < best_value) {
+                best_value = v;
+                best = p;
+            }
+        }
+        if (best >= 0) candidate[best] = 1;
+    };
+    if (m <= 10) {
+        for (std::uint32_t corner = 0; corner < (1u << m); ++corner) {
+            for (int t = 0; t < m; ++t) k[t] = (corner >> t & 1u) ? high_[t] : low_[t];
+            mark_minimum();
+        }
+    }
+    std::uint64_t state = 0x9E3779B97F4A7C15ull;
+    for (int sample = 0; sample < 256; ++sample) {
+        for (int t = 0; t < m; ++t) {
+            state = state * 6364136223846793005ull + 1442695040888963407ull;
+            const double u = static_cast<double>(state >> 11) * 0x1.0p-53;
+            k[t] = low_[t] + u * (high_[t] - low_[t]);
+        }
+        mark_minimum();
+    }
+    std::vector<std::int64_t> candidates;
+    for (std::int64_t p = 0; p < count; ++p)
+        if (candidate[p]) candidates.push_back(p);
+    std::vector<char> kept(count, 1);
+    for (std::int64_t j = 0; j < count; ++j) {
+        if (candidate[j]) continue;
+        for (std::int64_t i : candidates)
+            if (dominates(i, j)) {
+                kept[j] = 0;
+                break;
+            }
+    }
+    // Then every survivor against every other survivor still kept (dropping j only in favour
+    // of a kept piece keeps the rule exact by transitivity).
+    std::vector<std::int64_t> survivors;
+    for (std::int64_t p = 0; p < count; ++p)
+        if (kept[p]) survivors.push_back(p);
+    if (survivors.size() <= 20000) {
+        for (std::int64_t j : survivors) {
+            for (std::int64_t i : survivors) {
+                if (i != j && kept[i] && dominates(i, j)) {
+                    kept[j] = 0;
+                    break;
+                }
+            }
+        }
+    }
+    for (std::int64_t p = 0; p < count; ++p) {
+        if (!kept[p]) continue;
+        piece_data_.insert(piece_data_.end(), w.begin() + p * stride, w.begin() + (p + 1) * stride);
+        ++pieces_;
+    }
 }
 
 bool FacetTable::row_full_rank(std::size_t row, std::uint32_t zero_mask) const {
@@ -215,18 +356,54 @@ bool FacetTable::row_full_rank(std::size_t row, std::uint32_t zero_mask) const {
     return false;
 }
 
-double FacetTable::margin(const Eigen::Ref<const Vector>& k) const {
+void FacetTable::check_health(const Eigen::Ref<const Vector>& k) const {
     if (k.size() != rotors_)
         throw std::invalid_argument("k: expected " + std::to_string(rotors_) +
                                     " rotor health values, got " + std::to_string(k.size()));
-    const int m = rotors_;
-    std::uint32_t zero_mask = 0;
-    for (int i = 0; i < m; ++i) {
+    for (int i = 0; i < rotors_; ++i)
         if (!(k(i) >= 0.0 && k(i) <= 1.0))
             throw std::invalid_argument("k: rotor health must be in [0, 1], got k[" +
                                         std::to_string(i) + "] = " + std::to_string(k(i)));
-        if (k(i) == 0.0) zero_mask |= 1u << i;
+}
+
+double FacetTable::clipped_margin(const Eigen::Ref<const Vector>& k) const {
+    check_health(k);
+    if (!positive_possible_) return 0.0;
+    const int m = rotors_;
+    std::array<double, kMaxRotors> kk{};
+    for (int i = 0; i < m; ++i) {
+        kk[i] = k(i);
+        if (kk[i] < low_[i] || kk[i] > high_[i]) return 0.0;
     }
+    double value = std::numeric_limits<double>::infinity();
+    const double* piece = piece_data_.data();
+    for (std::int64_t p = 0; p < pieces_; ++p, piece += m + 1) {
+        double v = piece[m];
+        for (int i = 0; i < m; ++i) v += piece[i] * kk[i];
+        value = std::min(value, v);
+    }
+    return value >= kZeroMargin ? value : 0.0;
+}
+
+Vector FacetTable::clipped_margins(const Eigen::Ref<const Matrix>& k) const {
+    if (k.cols() != rotors_)
+        throw std::invalid_argument("k: expected " + std::to_string(rotors_) +
+                                    " columns (one per rotor), got " + std::to_string(k.cols()));
+    Vector out(k.rows());
+    Vector row(rotors_);
+    for (Eigen::Index i = 0; i < k.rows(); ++i) {
+        row = k.row(i).transpose();
+        out(i) = clipped_margin(row);
+    }
+    return out;
+}
+
+double FacetTable::margin(const Eigen::Ref<const Vector>& k) const {
+    check_health(k);
+    const int m = rotors_;
+    std::uint32_t zero_mask = 0;
+    for (int i = 0; i < m; ++i)
+        if (k(i) == 0.0) zero_mask |= 1u << i;
     std::array<double, kMaxRotors> kk{};
     for (int i = 0; i < m; ++i) kk[i] = k(i);
     const int stride = 2 * m + 1;

@@ -37,8 +37,8 @@ double zonotope_margin_planes(const Matrix& generators, const Vector& centre, co
                               int threads) {
     if (generators.rows() < 2) return zonotope_margin(generators, centre, point, 1);
     const Matrix offset = centre - point;
-    const auto parts =
-        enumerate_facet_planes(generators, offset, PlaneMarginAccumulator{}, resolve_threads(threads));
+    const auto parts = enumerate_facet_planes(generators, offset, PlaneMarginAccumulator{},
+                                              resolve_threads(threads));
     PlaneMarginAccumulator total;
     for (const auto& p : parts) total.merge(p);
     return total.toolbox_margin();

@@ -12,8 +12,19 @@
 // Rows whose (W, a, b) agree to within 1e-12 of the table's scale (b and a up to a common sign)
 // give the same d_S(k) for every k and are stored once; for structured airframes this is most of
 // them (paper quadrotor, N = 5: 20,000 full-rank subsets, 20 distinct rows).
+//
+// clipped_margin(k) = max(margin(k), 0) (the paper's rho >= 0) comes from a smaller, pruned set.
+// Ignoring the masks, m(k) = min over all rows of d_S(k) equals the direct margin wherever that
+// is > 0 (a row whose subset turned degenerate still gives a supporting direction, which can only
+// over-estimate the distance to the boundary) and is <= 0 elsewhere (SPEC 4.4). m(k) is the
+// minimum of 2 x rows affine pieces W.k -/+ (a.k + b). Pruning, exact for max(m, 0):
+// 1. bounds: m(k) > 0 needs every piece > 0, which bounds each k_i over the box (propagated to
+//    a fixed point); outside the bounds the clipped margin is 0 without evaluating anything;
+// 2. dominance: a piece that is >= another kept piece everywhere in the bounded box can never be
+//    the minimum there, and is dropped.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -42,6 +53,9 @@ public:
     double margin(const Eigen::Ref<const Vector>& k) const;
     // margin for each row of k (cases x m).
     Vector margins(const Eigen::Ref<const Matrix>& k) const;
+    // max(margin(k), 0) from the pruned pieces; no heap allocation.
+    double clipped_margin(const Eigen::Ref<const Vector>& k) const;
+    Vector clipped_margins(const Eigen::Ref<const Matrix>& k) const;
 
     int rotors() const { return rotors_; }
     int dimension() const { return dimension_; }
@@ -51,6 +65,10 @@ public:
     double subsets() const { return subsets_; }
     // Subsets of full rank at k = 1 (rows before merging).
     std::int64_t full_rank_subsets() const { return full_rank_; }
+    // Affine pieces kept for clipped_margin, and the health box outside which it is 0.
+    std::int64_t pieces() const { return pieces_; }
+    Vector health_low() const { return Eigen::Map<const Vector>(low_.data(), rotors_); }
+    Vector health_high() const { return Eigen::Map<const Vector>(high_.data(), rotors_); }
     // Row data as matrices (size() x m, size() x m, size()).
     Matrix weights() const;
     Matrix centre_weights() const;
@@ -61,6 +79,8 @@ private:
                const Matrix& centre_per_rotor, const Vector& offset_fixed, int threads,
                std::int64_t max_rows);
     bool row_full_rank(std::size_t row, std::uint32_t zero_mask) const;
+    void prune();
+    void check_health(const Eigen::Ref<const Vector>& k) const;
 
     int rotors_ = 0;
     std::int64_t rows_ = 0;
@@ -71,6 +91,12 @@ private:
     // Per row: masks_[offsets_[r] .. offsets_[r+1]) are the minimal rotor masks of its subsets.
     std::vector<std::uint32_t> offsets_;
     std::vector<std::uint32_t> masks_;
+    // Pruned affine pieces w.k + c, stride m + 1, and the box [low_, high_] of positive margins.
+    std::int64_t pieces_ = 0;
+    bool positive_possible_ = false;
+    std::vector<double> piece_data_;
+    std::array<double, kMaxRotors> low_{};
+    std::array<double, kMaxRotors> high_{};
 };
 
 }  // namespace quadcap
