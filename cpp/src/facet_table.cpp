@@ -149,7 +149,10 @@ void FacetTable::build(const Matrix& generators, const std::vector<int>& rotor_o
     full_rank_ = 0;
 
     if (n == 1) {  // one facet, the empty subset, normal +1
-        if (generators.cols() == 0) return;
+        if (generators.cols() == 0) {
+            prune();
+            return;
+        }
         data_.assign(stride, 0.0);
         for (Eigen::Index j = 0; j < generators.cols(); ++j)
             data_[rotor_of[j]] += std::abs(generators(0, j));
@@ -159,6 +162,7 @@ void FacetTable::build(const Matrix& generators, const std::vector<int>& rotor_o
         offsets_.push_back(1);
         rows_ = 1;
         full_rank_ = 1;
+        prune();
         return;
     }
 
