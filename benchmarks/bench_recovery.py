@@ -78,7 +78,8 @@ def main() -> None:
         numpy_direct = numpy_n5 if steps == 5 else subset_count(8, 4, steps) / rate
         print(
             f"facet table N = {steps}: {table.size} rows from {table.full_rank_subsets:,} "
-            f"full-rank of {int(table.subsets):,} subsets, built in {build * 1e3:.1f} ms"
+            f"full-rank of {int(table.subsets):,} subsets, {table.pieces} pieces after pruning, "
+            f"built in {build * 1e3:.1f} ms"
         )
         line(
             f"  margin per k, batch of {len(k)}",
@@ -87,6 +88,8 @@ def main() -> None:
             "target <= 50 us (N = 5)" if steps == 5 else "",
         )
         line("  margin per k, one call from Python", single, numpy_direct)
+        clipped = best(lambda t=table: t.clipped_margins(k), 5) / len(k)
+        line("  clipped margin per k (pruned pieces), batch", clipped, numpy_direct)
 
     if not args.quick:
         # fit-rho at its defaults, as a user runs it; baseline: 300 NumPy evaluations at N = 8.

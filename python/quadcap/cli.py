@@ -219,6 +219,7 @@ def fit_rho(
         "folds": folds,
         "grid_levels": len(surrogate.grid) if surrogate.grid is not None else 0,
         "table_rows": table.size,
+        "table_pieces": table.pieces,
         "table_full_rank_subsets": table.full_rank_subsets,
         "table_subsets": table.subsets,
         "units": units,
@@ -247,8 +248,9 @@ def fit_rho(
     )
     click.echo(
         f"facet table: {table.size:,} rows from {table.full_rank_subsets:,} full-rank of "
-        f"{int(table.subsets):,} subsets; {np.mean(result.margin <= 0):.0%} of the cases have "
-        f"margin <= 0{' (clipped to 0)' if not no_clip else ''}"
+        f"{int(table.subsets):,} subsets ({table.pieces:,} pieces after pruning); "
+        f"{np.mean(result.margin <= 0):.0%} of the cases have margin <= 0"
+        f"{' (clipped to 0)' if not no_clip else ''}"
     )
     click.echo(
         f"{'family':<20}{'SSE':>10}{'R^2':>9}{'held-out SSE':>14}{'held-out R^2':>14}  coefficients"
