@@ -112,6 +112,12 @@ def _output_path(path: str | None, option: str) -> str | None:
     return path
 
 
+def _num(x: float, width: int) -> str:
+    """A table cell: 4 decimals, or scientific notation when that would not fit."""
+    text = f"{x:.4f}"
+    return f"{text:>{width}}" if len(text) < width else f"{x:>{width}.2e}"
+
+
 def _margin_function(airframe: Any, measure: str, horizon: float, steps: int, allow_large: bool):
     """(margins(k), table, units label) of the chosen measure."""
     if measure == "acai":
@@ -265,8 +271,8 @@ def fit_rho(
                 f"{n}={c:.4g}" for n, c in zip(fitting.NAMES[name], fit.coefficients, strict=True)
             )
         click.echo(
-            f"{name:<20}{fit.sse:>10.4f}{fit.r2:>9.4f}{fit.sse_heldout:>14.4f}"
-            f"{fit.r2_heldout:>14.4f}  {coef}"
+            f"{name:<20}{_num(fit.sse, 10)}{_num(fit.r2, 9)}{_num(fit.sse_heldout, 14)}"
+            f"{_num(fit.r2_heldout, 14)}  {coef}"
         )
     if output is not None:
         click.echo(f"wrote {output}")
