@@ -159,3 +159,16 @@ def test_paper_pruning():
     np.testing.assert_allclose(table.health_low, 1.535 * 9.8 / 24, atol=1e-8)
     assert table.pieces < 2 * table.size
     assert table.clipped_margin(np.array([1.0, 0.62, 1.0, 1.0])) == 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("preset", "steps"), [("paper", 8), ("hexa-pnpnpn", 4)])
+def test_larger_tables_equal_direct(preset, steps):
+    af = quadcap.airframe_preset(preset)
+    table = recovery_table(af, 0.8, steps)
+    cases = health_cases(np.random.default_rng(21), af.rotor_count, 10)
+    direct = [direct_recovery(af, k, 0.8, steps) for k in cases]
+    assert_equal_margins(table.margins(cases), direct)
+    np.testing.assert_allclose(
+        table.clipped_margins(cases), np.maximum(direct, 0.0), rtol=1e-9, atol=1e-10
+    )

@@ -77,7 +77,7 @@ def test_plane_enumeration_handles_rank_deficient_generators():
     )
 
 
-@pytest.mark.parametrize("steps", [1, 2, 3])
+@pytest.mark.parametrize("steps", [1, 2, 3, 5])
 def test_paper_quadrotor_matches_reference(steps):
     af = quadcap.airframe_preset("paper")
     system = recovery_system(af)
@@ -156,3 +156,10 @@ def test_bad_input_names_the_value(change, message):
         quadcap.recovery_degree(**args)
     text = str(info.value)
     assert message in text and "\n" not in text
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", ["hexa-pnpnpn", "coaxial-y6"])
+def test_hexacopters_match_reference(preset):
+    system = recovery_system(quadcap.airframe_preset(preset))
+    assert close(quadcap.recovery_degree(*system, 0.8, 3), ref.recovery_degree(*system, 0.8, 3))
