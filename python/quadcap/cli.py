@@ -191,9 +191,12 @@ def fit_rho(
     fitting.resolve_grid_levels(cfg.airframe.rotor_count, grid_levels)
     output = _output_path(output, "-o/--output")
     plot = _output_path(plot, "--plot")
+    af = cfg.airframe
+    if measure == "recovery":
+        states = af.hover_linearisation()[0].shape[0]
+        recovery.check_subset_count(states, af.rotor_count, steps, allow_large, "--steps")
     if seed is None:
         seed = secrets.randbits(31)
-    af = cfg.airframe
     table, units = _margin_function(af, measure, horizon, steps, allow_large)
     with click.progressbar(
         length=samples,
@@ -310,7 +313,7 @@ def rho_convergence(
     af = cfg.airframe
     states = af.hover_linearisation()[0].shape[0]
     for n in range(1, n_max + 1):  # refuse before computing anything
-        recovery.check_subset_count(states, af.rotor_count, n, allow_large)
+        recovery.check_subset_count(states, af.rotor_count, n, allow_large, "--max-steps")
     rows = []
     for h in hs:
         for n in range(1, n_max + 1):

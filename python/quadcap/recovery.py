@@ -64,16 +64,18 @@ def estimated_seconds(subsets: float, threads: int = 2) -> float:
     return subsets / (_SUBSETS_PER_SECOND * max(threads, 1))
 
 
-def check_subset_count(states: int, rotors: int, steps: int, allow_large: bool) -> int:
+def check_subset_count(
+    states: int, rotors: int, steps: int, allow_large: bool, name: str = "N"
+) -> int:
     """The subset count, or ConfigError (naming N, with the count and a hint) when it is above
     LARGE_SUBSETS and allow_large is not set."""
     count = subset_count(states, rotors, steps)
     if count > LARGE_SUBSETS and not allow_large:
         hours = estimated_seconds(count) / 3600
         raise ConfigError(
-            f"N: {steps} steps x {rotors} rotors gives C({steps * rotors}, {states - 1}) = "
-            f"{count:,} subsets (roughly {hours:.1f} h or more); use a smaller N, or pass "
-            "allow_large=True (CLI: --allow-large) to run it anyway"
+            f"{name}: {steps} steps x {rotors} rotors gives C({steps * rotors}, {states - 1}) = "
+            f"{count:,} subsets (about {hours:.1f} h on 2 cores before pruning); use a smaller "
+            "N, or pass allow_large=True (CLI: --allow-large) to run it anyway"
         )
     return count
 
