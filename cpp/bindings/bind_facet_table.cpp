@@ -16,8 +16,13 @@ using quadcap_bindings::Bounds;
 using quadcap_bindings::per_rotor;
 
 void bind_facet_table(py::module_& m) {
-    py::class_<FacetTable>(m, "FacetTable",
-                           "Exact margins under rotor damage k in [0, 1]^m (SPEC 4.4).")
+    py::class_<FacetTable>(
+        m, "FacetTable",
+        "Exact margins under rotor damage k in [0, 1]^m (SPEC 4.4; rotor i's column of B_f is\n"
+        "scaled by k_i). margin(k) equals the direct recomputation (recovery_degree or acai with\n"
+        "B_f diag(k)) for every k, zeros and outside points included; clipped_margin(k) is\n"
+        "max(margin(k), 0) from the pruned affine pieces. Sizes: subsets (all), full_rank_subsets\n"
+        "(rows before merging), size (rows after merging), pieces (after pruning).")
         .def_static(
             "recovery",
             [](const Matrix& a, const Matrix& b, const Matrix& bf, const Bounds& lo,

@@ -156,16 +156,3 @@ def acai_table(airframe: Airframe) -> Any:
     """FacetTable of ACAI(k) for the airframe."""
     return FacetTable.acai(airframe.B_f, airframe.f_min, airframe.f_max, airframe.hover_point)
 
-
-def check_health(k: Any, rotors: int, name: str = "k") -> np.ndarray:
-    """Rotor health as a (cases x m) array in [0, 1], or ConfigError naming the bad value."""
-    arr = np.atleast_2d(_matrix(k, name, np.ndim(k) if np.ndim(k) in (1, 2) else 2))
-    if arr.shape[1] != rotors:
-        raise ConfigError(f"{name}: expected {rotors} values per case, got {arr.shape[1]}")
-    bad = ~((arr >= 0.0) & (arr <= 1.0))
-    if bad.any():
-        i, j = np.argwhere(bad)[0]
-        raise ConfigError(
-            f"{name}: rotor health must be in [0, 1], got {arr[i, j]} (rotor {j + 1})"
-        )
-    return arr
