@@ -51,15 +51,20 @@ faults:                # sigma = 0.0875 t (t from the start), from t = 1 s: a sm
     points: [[1.0, 1.0], [1.0, 0.92125], [11.428571428571429, 0.1]]
 
 assessment:
-  measure: acai
-  # rho_hat(tau), tau = prod k_i (paper eqs. 24-25), in the measure's units. A placeholder until
-  # `quadcap fit-rho` output replaces it: a one-off least-squares fit to 300 ACAI values with k
-  # uniform in [0.6, 1]^4 (seed 2014), negative margins clipped to 0; R^2 = 0.66 (a one-variable
-  # surrogate of a four-variable function; SPEC 6.1). The paper's own coefficients
-  # [-1.304, -9.793, 1.161, 0.9444] are for its recovery-degree rho_T with an unstated T.
+  # rho is the recovery-region degree of controllability rho_T (the paper's definitions 1-2,
+  # SPEC 4.3) of the hover linearisation, exact at k_hat from a facet table (SPEC 4.4). The paper
+  # does not state T; T = 0.8 s is the horizon of its epsilon experiment (section 3.4), N = 8
+  # zero-order-hold steps (quadcap's defaults; `quadcap rho-convergence`: within 1 % of N = 10).
+  measure: recovery
+  T: 0.8               # s
+  N: 8
+  # rho_hat(tau), tau = prod k_i (paper eqs. 24-25): the double exponential of
+  # `quadcap fit-rho --seed 1` (300 cases, k uniform in [0.6, 1]^4, rho_T clipped at 0;
+  # R^2 = 0.60: tau cannot tell which rotor is weak). The paper's own coefficients
+  # [-1.304, -9.793, 1.161, 0.9444] are for its unstated T and do not reach 0 where hover ends.
   rho_fit:
     family: double_exponential
-    coefficients: [5.0294, 1.8054, -5.1382, 1.7156]
+    coefficients: [1.8631326681745852, 1.4078708809267262, -1.9768079693806904, 1.1353437950181022]
   capability_from: exact   # P uses the exact margin of k_hat; the fit is recorded alongside
   # Controller coefficient epsilon (paper eq. 19, 28): NOT measured yet. 0.5 is a placeholder in
   # the middle of (0, 1], chosen so that the healthy hover (state error ~0.01) has P near 1; the

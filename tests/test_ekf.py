@@ -88,9 +88,21 @@ def _compare(result, ref, atol):
         np.testing.assert_allclose(np.asarray(cpp), ref[key], rtol=0, atol=atol, err_msg=key)
 
 
-def test_loop_matches_numpy_reference_with_the_same_noise(paper):
+def acai_assessment(data: dict) -> dict:
+    """The paper's assessment with the ACAI measure (the reference recomputes ACAI directly at
+    every step; rho_T at N = 8 would take seconds per call)."""
+    kept = {k: v for k, v in data["assessment"].items() if k not in ("T", "N")}
+    return {**kept, "measure": "acai"}
+
+
+def test_loop_matches_numpy_reference_with_the_same_noise(paper_data):
     """C++ and NumPy, fed the noise the C++ loop drew, agree to 1e-9 through the fault onset."""
-    config = paper(sim={"duration": 2.0})
+    import copy
+
+    data = copy.deepcopy(paper_data)
+    data["sim"]["duration"] = 2.0
+    data["assessment"] = acai_assessment(data)
+    config = quadcap.config.parse_config(data)
     run = quadcap.scenario.simulate(config, seed=11)
     _compare(run.result, _reference(config, run.result), 1e-9)
 
@@ -185,7 +197,28 @@ def test_loop_matches_reference_on_random_airframes(paper_data, airframe, rotor,
     data["sim"]["duration"] = 0.4
     data["sim"]["initial_state"] = {"h": 10.0, "phi": 0.05}
     data["faults"] = [{"rotor": rotor, "step": {"at": 0.1, "to": to}}]
+    data["assessment"] = acai_assessment(data)
     config = quadcap.config.parse_config(data)
     run = quadcap.scenario.simulate(config, seed=seed)
     separable = len(airframe["rotors"]) == 4
     _compare(run.result, _reference(config, run.result), 1e-9 if separable else 1e-7)
+
+
+def test_recovery_margins_in_the_loop_are_the_facet_tables(paper):
+    """With the paper's rho_T: rho_hat_exact and rho_true are the facet table's margins at k_hat
+    and k, and the table agrees with the direct recomputation (spot checks)."""
+    config = paper(sim={"duration": 2.5})
+    s, af = config.scenario, config.airframe
+    r = quadcap.scenario.simulate(config, seed=3).result
+    a, b = af.hover_linearisation()
+    table = quadcap.FacetTable.recovery(
+        a, b, af.B_f, af.f_min, af.f_max, af.hover_point, s.horizon, s.intervals
+    )
+    k_hat, k = np.asarray(r.k_hat), np.asarray(r.k)
+    np.testing.assert_allclose(np.asarray(r.rho_exact)[1:], table.margins(k_hat[1:]), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(r.rho_true), table.margins(k), atol=1e-12)
+    for i in (0, len(k) - 1):
+        direct = quadcap.recovery_degree(
+            a, b, af.B_f * k[i], af.f_min, af.f_max, af.hover_point, s.horizon, s.intervals
+        )
+        assert np.asarray(r.rho_true)[i] == pytest.approx(direct, abs=1e-9)

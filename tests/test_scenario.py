@@ -336,9 +336,17 @@ def test_plot_rejects_a_file_that_is_not_results(tmp_path):
 # ---------------------------------------------------------------- rho_hat from a fit-rho file
 
 
-def _fit_file(path, measure="acai", family="double_exponential", coefficients=(1.0, 0.5, 0.1, 0.2)):
+def _fit_file(
+    path,
+    measure="recovery",
+    family="double_exponential",
+    coefficients=(1.0, 0.5, 0.1, 0.2),
+    horizon=0.8,
+    steps=8,
+):
     with h5py.File(path, "w") as f:
-        f.create_group("settings").attrs["measure"] = measure
+        g = f.create_group("settings")
+        g.attrs["measure"], g.attrs["horizon_s"], g.attrs["steps"] = measure, horizon, steps
         f.create_dataset(f"fits/{family}/coefficients", data=np.array(coefficients))
 
 
@@ -358,9 +366,10 @@ def test_rho_fit_from_a_fit_file(tmp_path, write_yaml):
 @pytest.mark.parametrize(
     ("kwargs", "rho_fit", "message"),
     [
-        ({"measure": "recovery"}, {"family": "double_exponential"}, "fits the recovery measure"),
+        ({"measure": "acai"}, {"family": "double_exponential"}, "fits the acai measure"),
         ({}, {"family": "quadratic"}, "has no fits/quadratic/coefficients"),
         ({"coefficients": (np.nan, 1, 1, 1)}, {"family": "double_exponential"}, "failed"),
+        ({"horizon": 1.0}, {"family": "double_exponential"}, "fitted for T = 1.0, N = 8"),
     ],
 )
 def test_bad_fit_files(tmp_path, write_yaml, kwargs, rho_fit, message):

@@ -57,6 +57,18 @@ void bind_scenario(py::module_& m) {
              py::arg("k"));
     m.def("acai_margin", &acai_margin, py::arg("B_f"), py::arg("f_min"), py::arg("f_max"),
           py::arg("G"));
+    m.def("acai_table_margin", &acai_table_margin, py::arg("B_f"), py::arg("f_min"),
+          py::arg("f_max"), py::arg("G"));
+    m.def(
+        "recovery_table_margin",
+        [](const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const Eigen::MatrixXd& bf,
+           const Eigen::VectorXd& f_min, const Eigen::VectorXd& f_max, const Eigen::VectorXd& g,
+           double horizon, int steps) {
+            py::gil_scoped_release release;
+            return recovery_table_margin(a, b, bf, f_min, f_max, g, horizon, steps);
+        },
+        py::arg("A"), py::arg("B"), py::arg("B_f"), py::arg("f_min"), py::arg("f_max"),
+        py::arg("G"), py::arg("T"), py::arg("N"));
 
     py::class_<ScenarioSpec>(m, "ScenarioSpec")
         .def(py::init<>())

@@ -6,6 +6,7 @@ Data flow: YAML -> `Scenario` (validated here) -> `_core.ScenarioSpec` -> the C+
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import secrets
@@ -333,14 +334,35 @@ def health_schedules(s: Scenario, rotors: int) -> list[Fault]:
     return [by_rotor.get(i, Fault(i, (0.0,), (1.0,))) for i in range(1, rotors + 1)]
 
 
+@functools.lru_cache(maxsize=8)
+def _table_margin(key: tuple) -> Any:
+    measure, b_f, f_min, f_max, g, a, b, horizon, intervals = key
+    arrays = [np.array(v) for v in (b_f, f_min, f_max, g)]
+    if measure == "acai":
+        return _core.acai_table_margin(*arrays)
+    return _core.recovery_table_margin(np.array(a), np.array(b), *arrays, horizon, intervals)
+
+
 def exact_margin(airframe: Airframe, s: Scenario) -> Any:
-    """The exact rho(k) of the configured measure, as a C++ callable."""
-    if s.measure == "acai":
-        return _core.acai_margin(airframe.B_f, airframe.f_min, airframe.f_max, airframe.hover_point)
-    raise ConfigError(
-        "assessment.measure: 'recovery' needs the recovery-degree facet table, "
-        "which this build of quadcap does not have yet; use 'acai'"
+    """The exact rho(k) of the configured measure: a facet table (SPEC 4.4) as a C++ callable,
+    built once per airframe and measure in a process."""
+    a, b = airframe.hover_linearisation()
+
+    def frozen(x: np.ndarray) -> tuple:
+        return tuple(map(tuple, x)) if x.ndim == 2 else tuple(x)
+
+    key = (
+        s.measure,
+        frozen(airframe.B_f),
+        frozen(airframe.f_min),
+        frozen(airframe.f_max),
+        frozen(airframe.hover_point),
+        frozen(a),
+        frozen(b),
+        s.horizon,
+        s.intervals,
     )
+    return _table_margin(key)
 
 
 def build_spec(airframe: Airframe, s: Scenario) -> Any:

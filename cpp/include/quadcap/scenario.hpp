@@ -6,9 +6,11 @@
 
 #include "quadcap/controller.hpp"
 #include "quadcap/ekf.hpp"
+#include "quadcap/facet_table.hpp"
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -64,8 +66,19 @@ struct RhoFit {
 // The exact margin rho(k) for rotor health k (a facet table, SPEC 4.4); any callable works.
 using MarginFunction = std::function<double(const Eigen::Ref<const Eigen::VectorXd>&)>;
 
-// ACAI of the airframe with rotor i's column scaled by k_i, by facet enumeration on each call
-// (exact; allocates; a stand-in until a precomputed facet table is supplied).
+// The margin from a precomputed facet table (SPEC 4.4): exact for every k, no allocation.
+MarginFunction facet_table_margin(std::shared_ptr<const FacetTable> table);
+// Tables built here: ACAI of G in {B_f diag(k) f}, and rho_T of x' = A x + B (B_f diag(k) f - G)
+// on N zero-order-hold steps of T / N.
+MarginFunction acai_table_margin(const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
+                                 const Eigen::VectorXd& f_max, const Eigen::VectorXd& g);
+MarginFunction recovery_table_margin(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b,
+                                     const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
+                                     const Eigen::VectorXd& f_max, const Eigen::VectorXd& g,
+                                     double horizon, int steps);
+
+// ACAI with rotor i's column scaled by k_i, by facet enumeration on every call (exact, allocates,
+// slow): the direct recomputation the tables are checked against.
 MarginFunction acai_margin(const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
                            const Eigen::VectorXd& f_max, const Eigen::VectorXd& g);
 
