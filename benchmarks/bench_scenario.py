@@ -3,7 +3,7 @@ process: the NumPy reference loop (tests/reference_loop.py) and the same loop wi
 ExtendedKalmanFilter as the estimator. Targets: <= 2 us per step including the exact margin;
 the 10 s paper scenario in <= 20 ms of compute.
 
-    python benchmarks/bench_scenario.py [--repeats 5] [--baseline-seconds 1.0]
+    python benchmarks/bench_scenario.py [--repeats 15] [--baseline-seconds 1.0] [--config FILE]
 
 Short on purpose (the machine is shared): the baselines run only the first second.
 """
@@ -85,7 +85,7 @@ class FilterpyLoop(Reference):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--baseline-seconds", type=float, default=1.0)
     parser.add_argument("--config", default=str(packaged_config("paper.yaml")))
     args = parser.parse_args()
@@ -116,11 +116,6 @@ def main() -> None:
     fpy = FilterpyLoop(af, s, acai)
     filterpy_step = best_of(lambda: fpy.run(*noise), 1) / n
 
-    # The margin alone, called from C++ (Python call overhead subtracted via a no-op margin).
-    k = np.asarray(result.k_hat)[len(result.time) // 2]
-    calls = 20000
-    t_margin = best_of(lambda: [spec.margin(k) for _ in range(calls)], 3) / calls
-
     print(f"config: {args.config}  ({steps} steps of {s.dt * 1e3:g} ms, {af.rotor_count} rotors)")
     print(f"C++ loop, whole scenario:   {cpp * 1e3:8.2f} ms   ({cpp_step * 1e6:6.3f} us/step)")
     print(
@@ -131,13 +126,12 @@ def main() -> None:
         f"filterpy EKF loop:          {filterpy_step * 1e6:8.1f} us/step  "
         f"-> C++ is {filterpy_step / cpp_step:7.0f}x faster"
     )
-    print("per-step split (C++, profiled run, ns):")
+    print("per-step split (C++, profiled run, ns; noise drawing and recording not included):")
     parts = ("dynamics", "ekf", "rotor_health", "capability", "margin", "truth_margin")
     total = sum(getattr(profile, p) for p in parts)
     for p in parts:
         v = getattr(profile, p)
         print(f"  {p:<13} {v:8.1f}  ({100 * v / total:4.1f} %)")
-    print(f"exact margin, one call from Python: {t_margin * 1e6:.3f} us (includes the call)")
     print(
         f"targets: <= 2 us/step -> {cpp_step * 1e6:.3f} us/step; "
         f"10 s scenario <= 20 ms -> {cpp * 1e3 * 10.0 / (steps * s.dt):.2f} ms"
