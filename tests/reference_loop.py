@@ -159,7 +159,16 @@ class Reference:
         rho_exact = self.margin(k_hat) if self.margin else np.nan
         tau = np.prod(k_hat)
         c = s.fit_coefficients
-        if s.fit_family == "quadratic":
+        if s.fit_family == "multilinear":
+            from scipy.interpolate import RegularGridInterpolator
+
+            m = len(k_hat)
+            values = c.reshape((len(s.fit_grid),) * m)
+            interp = RegularGridInterpolator(
+                (s.fit_grid,) * m, values, bounds_error=False, fill_value=None
+            )
+            rho_fit = float(interp(k_hat[None, :])[0])
+        elif s.fit_family == "quadratic":
             rho_fit = c[0] * tau**2 + c[1] * tau + c[2]
         elif s.fit_family == "double_exponential":
             rho_fit = c[0] * np.exp(c[1] * tau) + c[2] * np.exp(c[3] * tau)

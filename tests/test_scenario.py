@@ -399,3 +399,43 @@ def test_accuracy_over_seeds(name):
         assert rms.max() <= 0.03, rms
     else:
         assert rms.min() > 0.05, rms
+
+
+def _multilinear_file(path, grid, values):
+    with h5py.File(path, "w") as f:
+        g = f.create_group("settings")
+        g.attrs["measure"], g.attrs["horizon_s"], g.attrs["steps"] = "recovery", 0.8, 8
+        f.create_dataset("fits/multilinear/coefficients", data=values)
+        f.create_dataset("fits/multilinear/grid", data=grid)
+
+
+def test_multilinear_surrogate_from_a_fit_file(tmp_path, write_yaml):
+    from scipy.interpolate import RegularGridInterpolator
+
+    grid = np.linspace(0.6, 1.0, 3)
+    values = np.random.default_rng(0).uniform(0, 1, (3, 3, 3, 3))
+    _multilinear_file(tmp_path / "ml.h5", grid, values)
+    data = _paper_data()
+    data["sim"]["duration"] = 2.0
+    data["assessment"]["rho_fit"] = {"file": "ml.h5", "family": "multilinear"}
+    config = load_config(write_yaml(data))
+    r = simulate(config, seed=2).result
+    interp = RegularGridInterpolator((grid,) * 4, values, bounds_error=False, fill_value=None)
+    np.testing.assert_allclose(np.asarray(r.rho_fit), interp(np.asarray(r.k_hat)), atol=1e-12)
+    fit = _core.RhoFit()
+    fit.family, fit.grid, fit.values = _core.FitFamily.multilinear, list(grid), list(values.ravel())
+    for k in ([0.5, 1.1, 0.7, 0.95], [0.2, 0.6, 1.0, 0.61]):  # outside the grid: extrapolated
+        assert fit.at(np.array(k)) == pytest.approx(float(interp([k])[0]), abs=1e-12)
+
+
+def test_multilinear_needs_a_file_and_the_right_shape(tmp_path, write_yaml):
+    data = _paper_data()
+    data["assessment"]["rho_fit"] = {"family": "multilinear", "coefficients": [1]}
+    with pytest.raises(ConfigError, match=r"rho_fit\.family: multilinear comes only from"):
+        load_config(write_yaml(data))
+    _multilinear_file(tmp_path / "ml.h5", np.linspace(0.6, 1, 3), np.zeros((3, 3, 3)))
+    data["assessment"]["rho_fit"] = {"file": "ml.h5", "family": "multilinear"}
+    with pytest.raises(
+        ConfigError, match=r"rho_fit\.file: .* shape \(3, 3, 3\), the airframe has 4"
+    ):
+        load_config(write_yaml(data))

@@ -46,12 +46,16 @@ void bind_scenario(py::module_& m) {
     py::enum_<FitFamily>(m, "FitFamily")
         .value("quadratic", FitFamily::quadratic)
         .value("double_exponential", FitFamily::double_exponential)
-        .value("fourier2", FitFamily::fourier2);
+        .value("fourier2", FitFamily::fourier2)
+        .value("multilinear", FitFamily::multilinear);
     py::class_<RhoFit>(m, "RhoFit")
         .def(py::init<>())
         .def_readwrite("family", &RhoFit::family)
         .def_readwrite("coefficients", &RhoFit::coefficients)
-        .def("__call__", &RhoFit::operator(), py::arg("tau"));
+        .def_readwrite("grid", &RhoFit::grid)
+        .def_readwrite("values", &RhoFit::values)
+        .def("__call__", &RhoFit::operator(), py::arg("tau"))
+        .def("at", [](const RhoFit& f, const Eigen::VectorXd& k) { return f.at(k); }, py::arg("k"));
     py::class_<MarginFunction>(m, "MarginFunction", "An exact margin rho(k) evaluated in C++.")
         .def("__call__", [](const MarginFunction& f, const Eigen::VectorXd& k) { return f(k); },
              py::arg("k"));

@@ -3,6 +3,8 @@
 #include "quadcap/bounded_lsq.hpp"
 #include "quadcap/controllability.hpp"
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -117,8 +119,55 @@ double RhoFit::operator()(double tau) const {
             return c(0) + c(1) * std::cos(wt) + c(2) * std::sin(wt) + c(3) * std::cos(2 * wt) +
                    c(4) * std::sin(2 * wt);
         }
+        case FitFamily::multilinear:
+            break;
     }
     return std::numeric_limits<double>::quiet_NaN();
+}
+
+double RhoFit::at(const RotorVector& k) const {
+    if (family != FitFamily::multilinear) return (*this)(k.prod());
+    const int m = static_cast<int>(k.size());
+    const int levels = static_cast<int>(grid.size());
+    std::array<int, kLoopMaxRotors> cell{};
+    std::array<double, kLoopMaxRotors> weight{};
+    std::array<std::size_t, kLoopMaxRotors> stride{};
+    std::size_t s = 1;
+    for (int r = m - 1; r >= 0; --r) {
+        stride[r] = s;
+        s *= static_cast<std::size_t>(levels);
+    }
+    for (int r = 0; r < m; ++r) {
+        // The cell holding k_r (the edge cell outside the grid: linear extrapolation).
+        const auto it = std::upper_bound(grid.begin(), grid.end(), k(r));
+        const int j = std::clamp(static_cast<int>(it - grid.begin()) - 1, 0, levels - 2);
+        cell[r] = j;
+        weight[r] = (k(r) - grid[j]) / (grid[j + 1] - grid[j]);
+    }
+    double sum = 0.0;
+    for (std::uint32_t corner = 0; corner < (1u << m); ++corner) {
+        double w = 1.0;
+        std::size_t index = 0;
+        for (int r = 0; r < m; ++r) {
+            const bool upper = (corner >> r) & 1u;
+            w *= upper ? weight[r] : 1.0 - weight[r];
+            index += (cell[r] + (upper ? 1 : 0)) * stride[r];
+        }
+        sum += w * values[index];
+    }
+    return sum;
+}
+
+void RhoFit::validate(int rotors) const {
+    if (family != FitFamily::multilinear) return;
+    if (grid.size() < 2) throw std::invalid_argument("fit: multilinear grid needs 2 or more nodes");
+    for (std::size_t i = 1; i < grid.size(); ++i)
+        if (!(grid[i] > grid[i - 1]))
+            throw std::invalid_argument("fit: multilinear grid must increase");
+    if (rotors > 12) throw std::invalid_argument("fit: multilinear needs at most 12 rotors");
+    double count = std::pow(static_cast<double>(grid.size()), rotors);
+    if (static_cast<double>(values.size()) != count)
+        throw std::invalid_argument("fit: multilinear needs grid size ^ rotors node values");
 }
 
 MarginFunction acai_margin(const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
@@ -167,6 +216,7 @@ void ScenarioSpec::validate() const {
     if (!(epsilon > 0.0)) throw std::invalid_argument("epsilon: must be > 0");
     if (!(body.mass > 0.0) || !(body.inertia.minCoeff() > 0.0))
         throw std::invalid_argument("body: mass and inertia must be > 0");
+    fit.validate(static_cast<int>(m));
     if (capability_from_exact && !margin)
         throw std::invalid_argument("margin: P from the exact margin needs a margin function");
 }
@@ -232,7 +282,7 @@ ScenarioResult run_scenario(const ScenarioSpec& spec, std::uint64_t seed,
         const RotorVector& k_hat = health.estimate();
         if (spec.margin) rho_exact = spec.margin(k_hat);
         if (profile) out.profile.margin += elapsed_ns(clock);
-        rho_fit = spec.fit(k_hat.prod());
+        rho_fit = spec.fit.at(k_hat);
         State error = ekf.estimate().head<8>() - x_ref;
         error(2) = wrap_angle(error(2));
         const double rho = spec.capability_from_exact ? rho_exact : rho_fit;

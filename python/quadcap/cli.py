@@ -153,6 +153,8 @@ def plot(results: str, output: str | None) -> None:
 
     out = Path(output) if output else Path(results).with_suffix(".png")
     click.echo(f"wrote {plot_results(results, out)}")
+
+
 # ---------------------------------------------------------------- rho_T: fits and convergence
 
 

@@ -155,4 +155,3 @@ def recovery_table(
 def acai_table(airframe: Airframe) -> Any:
     """FacetTable of ACAI(k) for the airframe."""
     return FacetTable.acai(airframe.B_f, airframe.f_min, airframe.f_max, airframe.hover_point)
-

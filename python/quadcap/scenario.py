@@ -25,6 +25,7 @@ STATE_UNITS = ("rad", "rad", "rad", "m", "rad/s", "rad/s", "rad/s", "m/s")
 FAULT_UNITS = ("N", "N m", "N m", "N m")  # d = [d_T, d_L, d_M, d_N]
 SCHEDULES = ("step", "ramp", "points")
 FIT_FAMILIES = {"quadratic": 3, "double_exponential": 4, "fourier2": 6}
+SURROGATES = (*FIT_FAMILIES, "multilinear")  # multilinear: on k, only from a fit-rho file
 MEASURES = ("acai", "recovery")
 SEED_LIMIT = 2**63
 # k_hat tracking is scored from this long after the fault onset (the filter's settling time).
@@ -87,6 +88,7 @@ class Scenario:
     intervals: int | None  # N (recovery measure)
     fit_family: str
     fit_coefficients: np.ndarray
+    fit_grid: np.ndarray | None  # multilinear: node coordinates (coefficients: node values)
     fit_source: str  # "config" or the fit-rho file the coefficients came from
     capability_from: str  # "exact" or "fit"
     epsilon: float
@@ -166,8 +168,10 @@ def _fault(section: Section, rotors: int) -> Fault:
     return Fault(int(rotor), tuple(float(t) for t in times), tuple(float(k) for k in health))
 
 
-def _fit_from_file(fit: Section, base: Path, measure: str, horizon, intervals) -> tuple:
-    """(family, coefficients, source) from a `quadcap fit-rho` results file."""
+def _fit_from_file(
+    fit: Section, base: Path, measure: str, horizon: Any, intervals: Any, rotors: int
+) -> tuple[str, np.ndarray, np.ndarray | None, str]:
+    """(family, coefficients, grid, source) from a `quadcap fit-rho` results file."""
     import h5py
 
     path_key = fit.key_path("file")
@@ -175,17 +179,29 @@ def _fit_from_file(fit: Section, base: Path, measure: str, horizon, intervals) -
     if not isinstance(name, str):
         raise ConfigError(f"{path_key}: expected a file name, got {name!r}")
     path = Path(name) if Path(name).is_absolute() else base / name
-    family = fit.string("family", choices=tuple(FIT_FAMILIES))
+    family = fit.string("family", choices=SURROGATES)
+    grid = None
     try:
         with h5py.File(path, "r") as f:
             settings = dict(f["settings"].attrs) if "settings" in f else {}
             key = f"fits/{family}/coefficients"
             if key not in f:
                 raise ConfigError(f"{path_key}: {path} has no {key} (not a fit-rho file?)")
-            coefficients = np.asarray(f[key][()], dtype=float).ravel()
-    except OSError as exc:
+            coefficients = np.asarray(f[key][()], dtype=float)
+            if family == "multilinear":
+                grid = np.asarray(f[f"fits/{family}/grid"][()], dtype=float).ravel()
+    except (OSError, KeyError) as exc:
         raise ConfigError(f"{path_key}: cannot read {path} ({exc})") from None
-    if len(coefficients) != FIT_FAMILIES[family] or not np.all(np.isfinite(coefficients)):
+    if family == "multilinear":
+        if coefficients.shape != (len(grid),) * rotors:
+            raise ConfigError(
+                f"{path_key}: the multilinear surrogate in {path} has shape "
+                f"{coefficients.shape}, the airframe has {rotors} rotors"
+            )
+        if not np.all(np.isfinite(coefficients)):
+            raise ConfigError(f"{path_key}: the multilinear surrogate in {path} is not finite")
+        coefficients = coefficients.ravel()  # row-major, rotor 1 slowest
+    elif len(coefficients) != FIT_FAMILIES[family] or not np.all(np.isfinite(coefficients)):
         raise ConfigError(f"{path_key}: the {family} fit in {path} is missing or failed")
     their = settings.get("measure")
     if their is not None and str(their) != measure:
@@ -198,7 +214,7 @@ def _fit_from_file(fit: Section, base: Path, measure: str, horizon, intervals) -
                 f"{path_key}: {path} was fitted for T = {settings['horizon_s']}, "
                 f"N = {settings['steps']}; the assessment uses T = {horizon}, N = {intervals}"
             )
-    return family, coefficients, str(path)
+    return family, coefficients, grid, str(path)
 
 
 def parse_scenario(top: Section, airframe: Airframe, base: Path | None = None) -> Scenario:
@@ -276,12 +292,18 @@ def parse_scenario(top: Section, airframe: Airframe, base: Path | None = None) -
         horizon = asm.number("T", positive=True)
         intervals = int(asm.number("N", integer=True, minimum=1))
     fit = asm.section("rho_fit")
+    fit_grid = None
     if fit.has("file"):
-        family, coefficients, fit_source = _fit_from_file(
-            fit, base or Path.cwd(), measure, horizon, intervals
+        family, coefficients, fit_grid, fit_source = _fit_from_file(
+            fit, base or Path.cwd(), measure, horizon, intervals, m
         )
     else:
-        family = fit.string("family", choices=tuple(FIT_FAMILIES))
+        family = fit.string("family", choices=SURROGATES)
+        if family == "multilinear":
+            raise ConfigError(
+                f"{fit.key_path('family')}: multilinear comes only from a fit-rho file "
+                "(give file: FIT.h5)"
+            )
         coefficients = fit.numbers("coefficients", length=FIT_FAMILIES[family])
         fit_source = "config"
     fit.done()
@@ -314,6 +336,7 @@ def parse_scenario(top: Section, airframe: Airframe, base: Path | None = None) -
         intervals=intervals,
         fit_family=family,
         fit_coefficients=coefficients,
+        fit_grid=fit_grid,
         fit_source=fit_source,
         capability_from=capability_from,
         epsilon=epsilon,
@@ -393,9 +416,13 @@ def build_spec(airframe: Airframe, s: Scenario) -> Any:
     spec.guard_fraction, spec.tie_break = s.guard_fraction, s.tie_break
     fit = _core.RhoFit()
     fit.family = getattr(_core.FitFamily, s.fit_family)
-    coefficients = np.zeros(6)
-    coefficients[: len(s.fit_coefficients)] = s.fit_coefficients
-    fit.coefficients = coefficients
+    if s.fit_family == "multilinear":
+        fit.grid = list(s.fit_grid)
+        fit.values = list(s.fit_coefficients)
+    else:
+        coefficients = np.zeros(6)
+        coefficients[: len(s.fit_coefficients)] = s.fit_coefficients
+        fit.coefficients = coefficients
     spec.fit = fit
     spec.epsilon = s.epsilon
     spec.capability_from_exact = s.capability_from == "exact"
@@ -549,8 +576,11 @@ def write_results(run: Run, path: str | Path, config_text: str) -> None:
         write_series(asm, "P", np.asarray(r.capability), "1")
         ds = write_series(asm, "rho_hat_fit", np.asarray(r.rho_fit), measure_units)
         ds.attrs["family"] = run.scenario.fit_family
-        ds.attrs["coefficients"] = run.scenario.fit_coefficients
         ds.attrs["source"] = run.scenario.fit_source
+        if run.scenario.fit_grid is None:
+            ds.attrs["coefficients"] = run.scenario.fit_coefficients
+        else:
+            ds.attrs["grid"] = run.scenario.fit_grid
         write_series(asm, "rho_hat_exact", np.asarray(r.rho_exact), measure_units)
         write_series(asm, "rho_true", np.asarray(r.rho_true), measure_units)
         asm.attrs["measure"] = run.scenario.measure

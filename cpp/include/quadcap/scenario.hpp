@@ -52,15 +52,21 @@ private:
     bool separable_ = false;
 };
 
-// The fitted surrogate rho_hat(tau), tau = prod k_i (paper eqs. 24-25). Coefficients:
+// The fitted surrogate rho_hat (paper eqs. 24-25). Functions of tau = prod k_i with coefficients:
 // quadratic [a, b, c] (a t^2 + b t + c); double_exponential [a, b, c, d] (a e^(b t) + c e^(d t));
 // fourier2 [a0, a1, b1, a2, b2, w] (a0 + a1 cos wt + b1 sin wt + a2 cos 2wt + b2 sin 2wt).
-enum class FitFamily { quadratic, double_exponential, fourier2 };
+// multilinear is a function of k itself: interpolation of node values on grid^m (values in
+// row-major order, rotor 1 slowest), extrapolated linearly from the edge cells outside the grid.
+enum class FitFamily { quadratic, double_exponential, fourier2, multilinear };
 
 struct RhoFit {
     FitFamily family = FitFamily::double_exponential;
     Eigen::Matrix<double, 6, 1> coefficients = Eigen::Matrix<double, 6, 1>::Zero();
-    double operator()(double tau) const;
+    std::vector<double> grid;    // multilinear: node coordinates, increasing
+    std::vector<double> values;  // multilinear: grid.size()^m node values
+    double operator()(double tau) const;        // the tau families
+    double at(const RotorVector& k) const;      // any family
+    void validate(int rotors) const;
 };
 
 // The exact margin rho(k) for rotor health k (a facet table, SPEC 4.4); any callable works.
