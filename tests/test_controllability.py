@@ -107,7 +107,7 @@ def test_batch_equals_single_calls(case, cases, rnd):
     )
     got = quadcap.acai_batch(b_f, f_min, f_max, g, eta)
     want = [quadcap.acai(b_f * e, f_min, f_max, g) for e in eta]
-    np.testing.assert_allclose(got, want, atol=1e-12, rtol=1e-12)
+    np.testing.assert_allclose(got, want, atol=1e-10, rtol=1e-10)  # normals reused: rounding
 
 
 def _corners(b_f, f_min, f_max):

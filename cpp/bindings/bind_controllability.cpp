@@ -1,29 +1,15 @@
 // Registration only: ACAI, signed distance, Kalman rank (logic in controllability.hpp).
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
-#include <pybind11/numpy.h>
 
+#include "bounds.hpp"
 #include "quadcap/controllability.hpp"
 
 namespace py = pybind11;
-using quadcap::Matrix;
-using quadcap::Vector;
-// NumPy's C-order arrays map onto row-major Refs without a copy in the caster (the cheap path).
-using Rows = Eigen::Ref<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>;
-using Values = Eigen::Ref<const Vector>;
-
-namespace {
-
-// Thrust bounds arrive as a scalar (every rotor) or one value per rotor.
-using Bounds = py::array_t<double, py::array::c_style | py::array::forcecast>;
-
-Vector per_rotor(const Bounds& b, Eigen::Index m) {
-    if (b.ndim() == 0) return Vector::Constant(m, *b.data());
-    if (b.ndim() != 1) throw std::invalid_argument("f_min, f_max: expected a scalar or a 1-D array");
-    return Eigen::Map<const Vector>(b.data(), b.size());
-}
-
-}  // namespace
+using quadcap_bindings::Bounds;
+using quadcap_bindings::per_rotor;
+using quadcap_bindings::Rows;
+using quadcap_bindings::Values;
 
 void bind_controllability(py::module_& m) {
     m.def(

@@ -48,7 +48,7 @@ void bind_recovery(py::module_& m) {
         "zonotope_margin",
         [](const Matrix& generators, const Vector& centre, const Vector& point, int threads) {
             py::gil_scoped_release release;
-            return quadcap::zonotope_margin_planes(generators, centre, point, threads);
+            return quadcap::zonotope_margin(generators, centre, point, threads);
         },
         py::arg("generators"), py::arg("centre"), py::arg("point"), py::arg("threads") = 0,
         "Toolbox-convention margin of point in the zonotope centre + generators [-1, 1]^M.");

@@ -1,6 +1,7 @@
 #include "quadcap/controllability.hpp"
 
 #include "quadcap/bounded_lsq.hpp"
+#include "quadcap/facet_table.hpp"
 
 namespace quadcap {
 
@@ -48,7 +49,7 @@ double acai(MatrixRef bf, VectorRef f_min, VectorRef f_max, VectorRef g) {
     Matrix generators;
     Vector centre;
     attainable_zonotope(bf, f_min, f_max, generators, centre);
-    return zonotope_margin(generators, centre, g);
+    return zonotope_margin(generators, centre, g, 1);
 }
 
 Vector acai_batch(MatrixRef bf, VectorRef f_min, VectorRef f_max, VectorRef g,
@@ -57,46 +58,9 @@ Vector acai_batch(MatrixRef bf, VectorRef f_min, VectorRef f_max, VectorRef g,
     if (efficiencies.cols() != bf.cols())
         throw std::invalid_argument("efficiencies: expected " + std::to_string(bf.cols()) +
                                     " columns (one per rotor), got " + shape(efficiencies));
-    if (!efficiencies.allFinite())
-        throw std::invalid_argument("efficiencies: must be finite (no NaN or inf)");
-    const Vector half = 0.5 * (f_max - f_min);
-    const Vector mid = 0.5 * (f_max + f_min);
-    // Scaling column j by eta_j > 0 changes neither which subsets have full rank nor their
-    // normals, so the healthy airframe's normals serve every case without a zero efficiency
-    // (SPEC 4.4); only cases with a dead rotor are enumerated afresh.
-    std::vector<Vector> normals;
-    for_each_facet_normal(bf, 0, static_cast<int>(bf.cols()),
-                          [&](const auto& xi, const Subset&) { normals.emplace_back(xi); });
-    Matrix xi(static_cast<Eigen::Index>(normals.size()), bf.rows());
-    for (Eigen::Index s = 0; s < xi.rows(); ++s) xi.row(s) = normals[s].transpose();
-    const Matrix projected = xi * bf;  // xi_S . b_j
-    const Vector projected_g = xi * g;
-
-    Matrix generators(bf.rows(), bf.cols());
-    MarginAccumulator acc;
-    acc.generators = &generators;
-    Vector out(efficiencies.rows());
-    Vector d(xi.rows());
-    for (Eigen::Index i = 0; i < efficiencies.rows(); ++i) {
-        const auto eta = efficiencies.row(i).transpose();
-        acc.restart();
-        if ((eta.array() != 0.0).all()) {
-            d.noalias() = projected.cwiseAbs() * eta.cwiseProduct(half);
-            d -= (projected * eta.cwiseProduct(mid) - projected_g).cwiseAbs();
-            acc.facets = d.size();
-            if (d.size() > 0) {
-                acc.min_d = d.minCoeff();
-                acc.min_abs_d = d.cwiseAbs().minCoeff();
-            }
-        } else {
-            generators.noalias() = bf * eta.cwiseProduct(half).asDiagonal();
-            acc.offset.noalias() = bf * eta.cwiseProduct(mid);
-            acc.offset -= g;
-            for_each_facet_normal(generators, 0, static_cast<int>(bf.cols()), acc);
-        }
-        out(i) = acc.toolbox_margin();
-    }
-    return out;
+    // The ACAI facet table evaluates the toolbox value at every efficiency vector in [0, 1]^m,
+    // dead rotors included, without enumerating again (SPEC 4.4).
+    return FacetTable(bf, f_min, f_max, g).margins(efficiencies);
 }
 
 double signed_distance(MatrixRef bf, VectorRef f_min, VectorRef f_max,

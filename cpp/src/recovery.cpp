@@ -107,7 +107,7 @@ RecoveryZonotope recovery_zonotope(const Matrix& a, const Matrix& b, const Matri
 double recovery_degree(const Matrix& a, const Matrix& b, const Matrix& bf, const Vector& f_min,
                        const Vector& f_max, const Vector& g, double t, int steps, int threads) {
     const RecoveryZonotope z = recovery_zonotope(a, b, bf, f_min, f_max, g, t, steps);
-    return zonotope_margin_planes(z.generators, z.centre(), Vector::Zero(a.rows()), threads);
+    return zonotope_margin(z.generators, z.centre(), Vector::Zero(a.rows()), threads);
 }
 
 }  // namespace quadcap

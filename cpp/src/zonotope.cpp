@@ -9,37 +9,23 @@ double binomial(int n, int k) {
     return std::round(r);
 }
 
-double zonotope_margin(const Matrix& generators, const Vector& centre, const Vector& point,
-                       int threads) {
-    MarginAccumulator proto;
-    proto.generators = &generators;
-    proto.offset = centre - point;
-    if (threads <= 1) {
-        for_each_facet_normal(generators, 0, static_cast<int>(generators.cols()), proto);
-        return proto.toolbox_margin();
-    }
-    const auto parts = enumerate_facet_normals(generators, proto, threads);
-    MarginAccumulator total = proto;
-    for (const auto& p : parts) total.merge(p);
-    return total.toolbox_margin();
-}
-
-}  // namespace quadcap
-
-namespace quadcap {
-
 int resolve_threads(int threads) {
     if (threads > 0) return threads;
     return std::max(1u, std::thread::hardware_concurrency());
 }
 
-double zonotope_margin_planes(const Matrix& generators, const Vector& centre, const Vector& point,
-                              int threads) {
-    if (generators.rows() < 2) return zonotope_margin(generators, centre, point, 1);
+double zonotope_margin(const Matrix& generators, const Vector& centre, const Vector& point,
+                       int threads) {
+    PlaneMarginAccumulator total;
+    if (generators.rows() == 1) {  // an interval: the single, empty subset with normal 1
+        total.min_d = generators.cwiseAbs().sum() - std::abs(centre(0) - point(0));
+        total.min_abs_d = std::abs(total.min_d);
+        total.facets = 1;
+        return total.toolbox_margin();
+    }
     const Matrix offset = centre - point;
     const auto parts = enumerate_facet_planes(generators, offset, PlaneMarginAccumulator{},
                                               resolve_threads(threads));
-    PlaneMarginAccumulator total;
     for (const auto& p : parts) total.merge(p);
     return total.toolbox_margin();
 }

@@ -2,10 +2,10 @@
 //
 // Every facet of a full-dimensional zonotope in R^n is spanned by n-1 of its generators, so the
 // margin (distance of an interior point to the boundary, SPEC 4.2) is a minimum over the subsets
-// of n-1 generators whose rank is n-1. This header enumerates those subsets depth first, keeping
-// an orthonormal basis of the orthogonal complement of the columns chosen so far; a column that
-// falls into the span of its predecessors cuts off its whole subtree (every superset is rank
-// deficient), which is the exact pruning of SPEC 4.2's rank check.
+// of n-1 generators whose rank is n-1. This header enumerates those subsets depth first, in
+// coordinates of the orthogonal complement of the columns chosen so far: a column that falls into
+// the span of its predecessors cuts off its whole subtree (every superset is rank deficient),
+// which is the exact pruning of SPEC 4.2's rank check.
 #pragma once
 
 #include <Eigen/Dense>
@@ -29,7 +29,7 @@ using Vector = Eigen::VectorXd;
 using MatrixRef = const Eigen::Ref<const Matrix>&;
 using VectorRef = const Eigen::Ref<const Vector>&;
 
-// State dimensions stay small (<= 16): the enumeration keeps its bases on the stack.
+// State dimensions stay small (<= 16).
 constexpr int kMaxDim = 16;
 using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDim, kMaxDim>;
 using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxDim, 1>;
@@ -45,99 +45,6 @@ double binomial(int n, int k);
 
 // threads <= 0 means every hardware thread.
 int resolve_threads(int threads);
-
-namespace detail {
-
-// One level of the depth-first search. `c` is an orthonormal basis (n x Cols) of the orthogonal
-// complement of the columns chosen so far; Cols is a compile-time count for the common sizes (so
-// ACAI's n = 4 and the recovery region's n = 8 run on fixed-size, unrolled Eigen types) or
-// Eigen::Dynamic for other n. Candidates for the next column are [begin, end).
-constexpr int max_size(int size) { return size == Eigen::Dynamic ? kMaxDim : size; }
-template <int Rows, int Cols>
-using Small = Eigen::Matrix<double, Rows, Cols, 0, max_size(Rows), max_size(Cols)>;
-
-template <int Dim, int Cols, class Visit>
-void facet_search(const Matrix& generators, const Small<Dim, Cols>& c, int begin, int end,
-                  int depth, Subset& subset, Visit& visit) {
-    constexpr int NextCols = Cols == Eigen::Dynamic ? Eigen::Dynamic : Cols - 1;
-    using Column = Small<Dim, 1>;
-    using Coords = Small<Cols, 1>;
-    using Next = Small<Dim, NextCols>;
-    if constexpr (Cols == 1) {
-        return;  // never called: the search visits at two complement columns; ends the recursion
-    } else {
-        const int n = static_cast<int>(c.rows());
-        const int k = static_cast<int>(c.cols());
-        const int m = static_cast<int>(generators.cols());
-        end = std::min(end, m - (k - 2));  // leave room for the k - 2 columns still to choose
-        for (int j = begin; j < end; ++j) {
-            const Eigen::Map<const Column> g(generators.col(j).data(), n);
-            const Coords a = c.transpose() * g;
-            const double an2 = a.squaredNorm();
-            if (!(an2 > kRankTolerance * kRankTolerance * g.squaredNorm())) continue;  // prune
-            const double an = std::sqrt(an2);
-            subset[depth] = j;
-            if (k == 2) {  // the last column: the normal is the complement's other direction
-                const Column normal = (c.col(1) * a(0) - c.col(0) * a(1)) / an;
-                visit(normal, subset);
-                continue;
-            }
-            // Householder reflection mapping a onto a multiple of e1; its other columns span
-            // the complement of a, so c * H[:, 1:] spans the complement of the chosen columns
-            // together with column j.
-            Coords u = a;
-            u(0) += (a(0) >= 0 ? an : -an);
-            const Column cu = c * u;
-            const double scale = 2.0 / u.squaredNorm();
-            Next next;
-            if constexpr (NextCols == Eigen::Dynamic) {
-                next = c.rightCols(k - 1) - (scale * cu) * u.tail(k - 1).transpose();
-            } else {
-                next = c.template rightCols<NextCols>() -
-                       (scale * cu) * u.template tail<NextCols>().transpose();
-            }
-            facet_search<Dim, NextCols>(generators, next, j + 1, m, depth + 1, subset, visit);
-        }
-    }
-}
-
-template <int Dim, class Visit>
-void for_each_facet_normal(const Matrix& generators, int first_begin, int first_end,
-                           Visit&& visit) {
-    using Basis = Small<Dim, Dim>;
-    const int n = static_cast<int>(generators.rows());
-    Subset subset{};
-    if (n == 1) {  // the single, empty subset
-        if (first_begin <= 0 && 0 < first_end) visit(Basis::Identity(1, 1).col(0), subset);
-        return;
-    }
-    const Basis identity = Basis::Identity(n, n);
-    facet_search<Dim, Dim>(generators, identity, first_begin, first_end, 0, subset, visit);
-}
-
-}  // namespace detail
-
-// Calls visit(normal, subset) for every subset of n-1 columns of `generators` (n x M) whose rank
-// is n-1, where normal is a unit vector orthogonal to those columns and subset holds their
-// indices in increasing order (its first n-1 entries). Subsets are visited in lexicographic
-// order of their indices, and only those whose first index lies in [first_begin, first_end).
-template <class Visit>
-void for_each_facet_normal(const Matrix& generators, int first_begin, int first_end,
-                           Visit&& visit) {
-    switch (generators.rows()) {
-        case 1: return detail::for_each_facet_normal<1>(generators, first_begin, first_end, visit);
-        case 2: return detail::for_each_facet_normal<2>(generators, first_begin, first_end, visit);
-        case 3: return detail::for_each_facet_normal<3>(generators, first_begin, first_end, visit);
-        case 4: return detail::for_each_facet_normal<4>(generators, first_begin, first_end, visit);
-        case 6: return detail::for_each_facet_normal<6>(generators, first_begin, first_end, visit);
-        case 8: return detail::for_each_facet_normal<8>(generators, first_begin, first_end, visit);
-        default:
-            if (generators.rows() < 1 || generators.rows() > kMaxDim)
-                throw std::invalid_argument("zonotope dimension must be 1..16");
-            return detail::for_each_facet_normal<Eigen::Dynamic>(generators, first_begin,
-                                                                 first_end, visit);
-    }
-}
 
 // Runs task(first_index, visitor) for first_index in [0, first_count) on `threads` threads and
 // returns one visitor per first index (in index order) so that callers reduce deterministically.
@@ -166,28 +73,9 @@ inline int first_index_count(const Matrix& generators) {
                     static_cast<int>(generators.cols()) - static_cast<int>(generators.rows()) + 2);
 }
 
-// Runs for_each_facet_normal on `threads` threads, one task per first index, and returns one
-// visitor per first index (in index order) so that callers reduce deterministically.
-template <class Visitor>
-std::vector<Visitor> enumerate_facet_normals(const Matrix& generators, const Visitor& proto,
-                                             int threads) {
-    if (generators.rows() == 1) {  // a single, empty subset
-        std::vector<Visitor> visitors(1, proto);
-        auto& v = visitors[0];
-        for_each_facet_normal(generators, 0, 1,
-                              [&v](const auto& xi, const Subset& s) { v(xi, s); });
-        return visitors;
-    }
-    return run_per_first_index(
-        first_index_count(generators), proto, threads, [&generators](int i, Visitor& v) {
-            for_each_facet_normal(generators, i, i + 1,
-                                  [&v](const auto& xi, const Subset& s) { v(xi, s); });
-        });
-}
-
 // ---------------------------------------------------------------- plane-wise enumeration
 //
-// The same subsets, visited a plane at a time: once n-2 columns are chosen, their orthogonal
+// The subsets are visited a plane at a time: once n-2 columns are chosen, their orthogonal
 // complement is a plane, and every later column j that is not in their span closes a facet whose
 // normal lies in that plane, perpendicular to j's projection. Working in projected coordinates
 // (the generators and a few extra vectors expressed in an orthonormal basis of the current
@@ -347,42 +235,8 @@ struct PlaneMarginAccumulator {
         min_abs_d = std::min(min_abs_d, other.min_abs_d);
         facets += other.facets;
     }
-    // Same convention as MarginAccumulator::toolbox_margin.
-    double toolbox_margin() const {
-        if (facets == 0) return 0.0;
-        const double value = (min_d >= 0.0) ? min_d : -min_abs_d;
-        return std::abs(value) < kZeroMargin ? 0.0 : value;
-    }
-};
-
-// The two numbers a facet enumeration yields for a point p and zonotope (c, generators):
-// the least d_S and the least |d_S|, with d_S = sum_j |xi_S . g_j| - |xi_S . (c - p)|.
-struct MarginAccumulator {
-    const Matrix* generators = nullptr;  // n x M
-    Vector offset;                       // c - p
-    double min_d = std::numeric_limits<double>::infinity();
-    double min_abs_d = std::numeric_limits<double>::infinity();
-    std::int64_t facets = 0;
-
-    template <class Normal>
-    void operator()(const Normal& xi, const Subset&) {
-        const double support = (generators->transpose().lazyProduct(xi)).cwiseAbs().sum();
-        const double d = support - std::abs(xi.dot(offset));
-        min_d = std::min(min_d, d);
-        min_abs_d = std::min(min_abs_d, std::abs(d));
-        ++facets;
-    }
-    void restart() {
-        min_d = min_abs_d = std::numeric_limits<double>::infinity();
-        facets = 0;
-    }
-    void merge(const MarginAccumulator& other) {
-        min_d = std::min(min_d, other.min_d);
-        min_abs_d = std::min(min_abs_d, other.min_abs_d);
-        facets += other.facets;
-    }
-    // The published toolbox's convention: min d_S inside, -min |d_S| outside, 0 near the boundary
-    // and 0 when the zonotope has no interior (no subset of full rank).
+    // The published toolbox's convention: min d_S inside, -min |d_S| outside, 0 near the
+    // boundary and 0 when the zonotope has no interior (no subset of full rank).
     double toolbox_margin() const {
         if (facets == 0) return 0.0;
         const double value = (min_d >= 0.0) ? min_d : -min_abs_d;
@@ -391,12 +245,8 @@ struct MarginAccumulator {
 };
 
 // Margin of point p in the zonotope with centre c and generators (columns), toolbox convention.
+// threads <= 0 uses every hardware thread.
 double zonotope_margin(const Matrix& generators, const Vector& centre, const Vector& point,
                        int threads = 1);
-
-// The same margin by the plane-wise enumeration (equal up to rounding; much faster when the
-// zonotope has many generators). threads <= 0 uses every hardware thread.
-double zonotope_margin_planes(const Matrix& generators, const Vector& centre, const Vector& point,
-                              int threads = 0);
 
 }  // namespace quadcap
