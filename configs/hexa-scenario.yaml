@@ -47,8 +47,11 @@ faults:
 
 assessment:
   measure: acai
-  # Placeholder coefficients (not fitted for this airframe): rho_hat(tau) = 1.4861 tau, the
-  # healthy ACAI scaled by tau; replace with `quadcap fit-rho` output.
+  # Not a fit: rho_hat(tau) = 1.4861 tau, the healthy ACAI scaled by tau, which for one degrading
+  # rotor stays close to the exact margin. `quadcap fit-rho configs/hexa-scenario.yaml --measure
+  # acai` fits reach R^2 = 0.52 on k in [0.6, 1]^6 and 0.84 on [0, 1]^6 but miss one end or the
+  # other (0.85 at k_1 = 0, or 2.0 when healthy); its multilinear surrogate (R^2 0.91) is the
+  # better choice: rho_fit: {file: FIT.h5, family: multilinear}.
   rho_fit: {family: quadratic, coefficients: [0.0, 1.4861, 0.0]}
   capability_from: exact
   # Placeholder, not measured (see configs/paper.yaml); the epsilon issue replaces it.
