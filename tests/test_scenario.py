@@ -439,3 +439,13 @@ def test_multilinear_needs_a_file_and_the_right_shape(tmp_path, write_yaml):
         ConfigError, match=r"rho_fit\.file: .* shape \(3, 3, 3\), the airframe has 4"
     ):
         load_config(write_yaml(data))
+
+
+def test_rms_window_falls_back_to_the_end_when_p_drops_at_once(paper):
+    config = paper(
+        sim={"duration": 3.0, "initial_state": HOVER},
+        faults=[{"rotor": 1, "step": {"at": 0.5, "to": 0.5}}],
+    )
+    s = simulate(config, seed=1).summary
+    assert s["p_zero_time"] is not None and s["p_zero_time"] < 1.0
+    assert s["k_hat_rms_window"][0] == 1.0 and s["k_hat_rms"] is not None

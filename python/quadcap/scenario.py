@@ -486,8 +486,8 @@ def _first_time(time: np.ndarray, mask: np.ndarray) -> float | None:
 
 def summarise(run: Run) -> dict[str, Any]:
     """Fault onset, first P = 0 at or after it, first altitude error > 1 m, the lead time between
-    them, the RMS error of k_hat per rotor from onset + 0.5 s to the P = 0 time (or the end), and
-    the crash time."""
+    them, the RMS error of k_hat per rotor from onset + 0.5 s to the P = 0 time (or to the end of
+    the run if P never reaches 0 or reaches it sooner), and the crash time."""
     r, s = run.result, run.scenario
     time = np.asarray(r.time)
     onset = s.onset
@@ -500,7 +500,11 @@ def summarise(run: Run) -> dict[str, Any]:
     rms: list[float] | None = None
     window = None
     if onset is not None:
-        end = p_zero if p_zero is not None else float(time[-1])
+        # To the P = 0 time (the accuracy window of issue 4), or to the end of the run when P
+        # never reaches 0 or reaches it within the settling time.
+        end = float(time[-1])
+        if p_zero is not None and p_zero > onset + RMS_SETTLE:
+            end = p_zero
         sel = (time >= onset + RMS_SETTLE) & (time <= end)
         if sel.any():
             err = np.asarray(r.k_hat)[sel] - np.asarray(r.k)[sel]
@@ -528,7 +532,7 @@ def format_summary(summary: dict[str, Any]) -> str:
 
     rms = summary["k_hat_rms"]
     if rms is None:
-        rms_text = "no fault"
+        rms_text = "no fault" if summary["fault_onset"] is None else "n/a (run too short)"
     else:
         w = summary["k_hat_rms_window"]
         rms_text = ", ".join(f"k{i + 1} {v:.4f}" for i, v in enumerate(rms))
