@@ -192,7 +192,7 @@ def _fit_from_file(
                 grid = np.asarray(f[f"fits/{family}/grid"][()], dtype=float).ravel()
     except (OSError, KeyError) as exc:
         raise ConfigError(f"{path_key}: cannot read {path} ({exc})") from None
-    if family == "multilinear":
+    if grid is not None:
         if coefficients.shape != (len(grid),) * rotors:
             raise ConfigError(
                 f"{path_key}: the multilinear surrogate in {path} has shape "
@@ -416,7 +416,7 @@ def build_spec(airframe: Airframe, s: Scenario) -> Any:
     spec.guard_fraction, spec.tie_break = s.guard_fraction, s.tie_break
     fit = _core.RhoFit()
     fit.family = getattr(_core.FitFamily, s.fit_family)
-    if s.fit_family == "multilinear":
+    if s.fit_grid is not None:
         fit.grid = list(s.fit_grid)
         fit.values = list(s.fit_coefficients)
     else:
