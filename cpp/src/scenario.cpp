@@ -1,6 +1,5 @@
 #include "quadcap/scenario.hpp"
 
-#include "quadcap/bounded_lsq.hpp"
 #include "quadcap/controllability.hpp"
 
 #include <algorithm>
@@ -79,7 +78,10 @@ RotorHealthEstimator::RotorHealthEstimator(const Effectiveness& bf, const RotorV
     reset();
 }
 
-void RotorHealthEstimator::reset() { k_ = RotorVector::Ones(bf_.cols()); }
+void RotorHealthEstimator::reset() {
+    k_ = RotorVector::Ones(bf_.cols());
+    bounds_.fill(kAtLower);  // healthy: every e_i = 1 - k_i at its lower bound 0
+}
 
 const RotorVector& RotorHealthEstimator::update(const Control& d, const RotorVector& f_c) {
     const int m = static_cast<int>(bf_.cols());
@@ -89,22 +91,88 @@ const RotorVector& RotorHealthEstimator::update(const Control& d, const RotorVec
             if (f_c(i) > guard_(i)) k_(i) = std::clamp(1.0 - lost(i) / f_c(i), 0.0, 1.0);
         return k_;
     }
-    // e = 1 - k: minimise ||A e - d||^2 + w^2 ||e - e_prev||^2, A = B_f diag(f_c), e in [0, 1].
-    // With M = A^T A + w^2 I = L L^T this is ||L^T e - L^-1 (A^T d + w^2 e_prev)||^2 + const.
+    // e = 1 - k: minimise ||A e - d||^2 + w^2 ||e - e_prev||^2, A = B_f diag(f_c), e in [0, 1],
+    // that is 1/2 e^T M e - r^T e with M = A^T A + w^2 I (positive definite), r = A^T d + w^2 e_prev.
     const Effectiveness a = bf_ * f_c.asDiagonal();
     const RotorVector e_prev = RotorVector::Ones(m) - k_;
     SmallMatrix normal = a.transpose() * a;
     normal.diagonal().array() += tie_break_ * tie_break_;
-    const Eigen::LLT<SmallMatrix> llt(normal);
-    const SmallMatrix lt = llt.matrixU();
-    SmallVector rhs = a.transpose() * d + tie_break_ * tie_break_ * e_prev;
-    llt.matrixL().solveInPlace(rhs);
+    const SmallVector rhs = a.transpose() * d + tie_break_ * tie_break_ * e_prev;
     SmallVector lo = SmallVector::Zero(m), hi = SmallVector::Ones(m);
     for (int i = 0; i < m; ++i)
         if (!(f_c(i) > guard_(i))) lo(i) = hi(i) = e_prev(i);  // held: fixed at the last value
-    const SmallVector e = bounded_least_squares(lt, rhs, lo, hi);
+    const SmallVector e = box_qp(normal, rhs, lo, hi, e_prev, bounds_);
     k_ = (RotorVector::Ones(m) - e).cwiseMax(0.0).cwiseMin(1.0);
     return k_;
+}
+
+SmallVector box_qp(const SmallMatrix& h, const SmallVector& r, const SmallVector& lo,
+                   const SmallVector& hi, const SmallVector& start, BoundState& state) {
+    const int m = static_cast<int>(r.size());
+    const double tol = 1e-13 * (1.0 + r.cwiseAbs().maxCoeff() + h.cwiseAbs().maxCoeff());
+    SmallVector e(m);
+    for (int i = 0; i < m; ++i) {  // a feasible start on the previous working set
+        if (!(hi(i) > lo(i))) state[i] = kFixed;
+        if (state[i] == kAtLower || state[i] == kFixed) e(i) = lo(i);
+        else if (state[i] == kAtUpper) e(i) = hi(i);
+        else e(i) = std::clamp(start(i), lo(i), hi(i));
+    }
+    std::array<int, kMaxDim> free{};
+    for (int iteration = 0; iteration < 8 * m + 8; ++iteration) {
+        int f = 0;
+        for (int i = 0; i < m; ++i)
+            if (state[i] == kFree) free[f++] = i;
+        if (f > 0) {
+            // Minimum over the free variables with the others held: H_FF x = r_F - H_FB e_B.
+            SmallMatrix hff(f, f);
+            SmallVector b(f);
+            for (int p = 0; p < f; ++p) {
+                double v = r(free[p]);
+                for (int j = 0; j < m; ++j)
+                    if (state[j] != kFree) v -= h(free[p], j) * e(j);
+                b(p) = v;
+                for (int q = 0; q < f; ++q) hff(p, q) = h(free[p], free[q]);
+            }
+            const SmallVector x = hff.llt().solve(b);
+            double alpha = 1.0;  // step from e_F towards x, stopping at the first bound crossed
+            int blocking = -1;
+            bool upper = false;
+            for (int p = 0; p < f; ++p) {
+                const int i = free[p];
+                const double step = x(p) - e(i);
+                if (x(p) < lo(i) && step < 0.0 && (lo(i) - e(i)) / step < alpha) {
+                    alpha = (lo(i) - e(i)) / step;
+                    blocking = i;
+                    upper = false;
+                } else if (x(p) > hi(i) && step > 0.0 && (hi(i) - e(i)) / step < alpha) {
+                    alpha = (hi(i) - e(i)) / step;
+                    blocking = i;
+                    upper = true;
+                }
+            }
+            alpha = std::max(alpha, 0.0);
+            for (int p = 0; p < f; ++p) e(free[p]) += alpha * (x(p) - e(free[p]));
+            if (blocking >= 0) {
+                state[blocking] = upper ? kAtUpper : kAtLower;
+                e(blocking) = upper ? hi(blocking) : lo(blocking);
+                continue;
+            }
+        }
+        // Subspace minimum: free the bound variable whose multiplier has the wrong sign most.
+        const SmallVector g = h * e - r;
+        int worst = -1;
+        double violation = tol;
+        for (int i = 0; i < m; ++i) {
+            const double v = state[i] == kAtLower ? -g(i) : state[i] == kAtUpper ? g(i) : 0.0;
+            if (v > violation) {
+                violation = v;
+                worst = i;
+            }
+        }
+        if (worst < 0) break;  // Karush-Kuhn-Tucker conditions hold
+        state[worst] = kFree;
+    }
+    return e;
 }
 
 double RhoFit::operator()(double tau) const {

@@ -44,12 +44,13 @@ public:
     Allocator(const Effectiveness& bf, const RotorVector& f_min, const RotorVector& f_max)
         : f_min_(f_min), f_max_(f_max) {
         if (bf.cols() < 4) throw std::invalid_argument("B_f: needs at least 4 rotors (columns)");
-        const Eigen::MatrixXd dense = bf;
-        Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(dense);
-        if (cod.rank() < 4)
+        // B_f has full row rank 4: B_f^+ = B_f^T (B_f B_f^T)^-1.
+        const Eigen::Matrix4d gram = bf * bf.transpose();
+        const Eigen::JacobiSVD<Eigen::Matrix4d> svd(gram);
+        if (!(svd.singularValues()(3) > 1e-12 * svd.singularValues()(0)))
             throw std::invalid_argument("B_f: rank below 4, cannot allocate thrust, roll, "
                                         "pitch and yaw");
-        pinv_ = cod.pseudoInverse();
+        pinv_ = bf.transpose() * gram.inverse();
     }
     void allocate(const Control& u, RotorVector& f) const {
         f.noalias() = pinv_ * u;

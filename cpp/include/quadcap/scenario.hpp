@@ -7,7 +7,9 @@
 #include "quadcap/controller.hpp"
 #include "quadcap/ekf.hpp"
 #include "quadcap/facet_table.hpp"
+#include "quadcap/zonotope.hpp"
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -25,12 +27,23 @@ struct HealthSchedule {
     double at(double t) const;
 };
 
+// Working set of a box-constrained problem: each variable free, at a bound, or fixed (lo = hi).
+enum BoundStatus : signed char { kFree = 0, kAtLower = 1, kAtUpper = 2, kFixed = 3 };
+using BoundState = std::array<signed char, kMaxDim>;
+
+// min 1/2 e^T H e - r^T e subject to lo <= e <= hi, H symmetric positive definite (at most 16
+// variables): a primal active-set method warm-started from `start` (clipped) and the working
+// set `state`, which it updates. Exact at termination; no heap allocation.
+SmallVector box_qp(const SmallMatrix& h, const SmallVector& r, const SmallVector& lo,
+                   const SmallVector& hi, const SmallVector& start, BoundState& state);
+
 // Rotor health from the estimated fault vector (SPEC 5.2, paper eq. 23):
 // minimise ||B_f (I - K) f_c - d||^2 over k in [0, 1]^m.
 // - Four rotors with invertible B_f: separable, 1 - k_i = (B_f^-1 d)_i / f_c,i.
 // - Otherwise underdetermined: the tie-breaker adds tie_break^2 ||k - k_prev||^2 (N^2), so among
 //   the (near-)minimisers the one closest to the previous estimate wins, starting from healthy;
-//   solved as a bounded least-squares problem of m unknowns.
+//   a strictly convex bounded least-squares problem of m unknowns (box_qp, warm-started from the
+//   last step's solution and working set).
 // A rotor commanded below guard_fraction * f_max carries no information about its health: its
 // estimate is held.
 class RotorHealthEstimator {
@@ -50,6 +63,7 @@ private:
     RotorVector k_;
     double tie_break_ = 0.0;
     bool separable_ = false;
+    BoundState bounds_{};
 };
 
 // The fitted surrogate rho_hat (paper eqs. 24-25). Functions of tau = prod k_i with coefficients:
