@@ -23,6 +23,9 @@ def results_file(path: str | Path, *, config_text: str, seed: int | None) -> Ite
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would outlive the rename
     try:
         with h5py.File(tmp, "w") as f:
             f.attrs["config"] = config_text
