@@ -66,6 +66,8 @@ void bind_scenario(py::module_& m) {
         .def_readwrite("f_max", &ScenarioSpec::f_max)
         .def_readwrite("gains", &ScenarioSpec::gains)
         .def_readwrite("reference", &ScenarioSpec::reference)
+        .def_readwrite("controller", &ScenarioSpec::controller)
+        .def_readwrite("lqr_gain", &ScenarioSpec::lqr_gain)
         .def_readwrite("dt", &ScenarioSpec::dt)
         .def_readwrite("duration", &ScenarioSpec::duration)
         .def_readwrite("initial_state", &ScenarioSpec::initial_state)

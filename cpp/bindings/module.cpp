@@ -5,9 +5,11 @@ namespace py = pybind11;
 
 void bind_controllability(py::module_& m);
 void bind_scenario(py::module_& m);
+void bind_montecarlo(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
     m.doc() = "quadcap's C++ core (Eigen); the public API is the quadcap package";
     bind_controllability(m);
     bind_scenario(m);
+    bind_montecarlo(m);
 }

@@ -236,8 +236,8 @@ ScenarioResult run_scenario(const ScenarioSpec& spec, std::uint64_t seed,
         if (profile) clock = Clock::now();
         for (int j = 0; j < m; ++j) k_true(j) = spec.faults[j].at(t);
         // The controller sees the estimate; the EKF is told the clipped command B_f f_c.
-        allocator.allocate(pd_control(spec.body, spec.gains, spec.reference,
-                                      ekf.estimate().head<8>()),
+        allocator.allocate(hover_control(spec.body, spec.controller, spec.gains, spec.lqr_gain,
+                                         spec.reference, ekf.estimate().head<8>()),
                            f_c);
         u_c.noalias() = bf * f_c;
         const Control u = bf * k_true.cwiseProduct(f_c);  // delivered: rotor i gives k_i f_c,i

@@ -37,6 +37,32 @@ inline Control pd_control(const RigidBody& body, const PdGains& g, const HoverRe
     return u;
 }
 
+// LQR state feedback on the hover linearisation (SPEC 3): u_c = feed-forward - K e, with
+// e = x - x_ref (yaw error wrapped) and the same tilt-compensated hover feed-forward as the PD,
+// so that the two controllers differ only in their feedback. K (4 x 8, channel order
+// [T, L, M, N], state order of SPEC 2) is computed outside (quadcap.controller.lqr_gain).
+using LqrGain = Eigen::Matrix<double, 4, 8>;
+
+inline Control lqr_control(const RigidBody& body, const LqrGain& k, const HoverReference& ref,
+                           const State& x) {
+    const double tilt = std::max(std::cos(x(0)) * std::cos(x(1)), kTiltCompensationFloor);
+    State e = x;
+    e(2) = wrap_angle(x(2) - ref.psi);
+    e(3) = x(3) - ref.h;
+    Control u = -(k * e);
+    u(0) += body.mass * body.gravity / tilt;
+    return u;
+}
+
+enum class ControllerType { pd, lqr };
+
+// The hover controller a scenario or a Monte-Carlo trial uses.
+inline Control hover_control(const RigidBody& body, ControllerType type, const PdGains& pd,
+                             const LqrGain& lqr, const HoverReference& ref, const State& x) {
+    return type == ControllerType::lqr ? lqr_control(body, lqr, ref, x)
+                                       : pd_control(body, pd, ref, x);
+}
+
 // Rotor thrust commands f_c = clip(B_f^+ u_c, f_min, f_max): the least-norm allocation, clipped.
 class Allocator {
 public:

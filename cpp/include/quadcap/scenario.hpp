@@ -75,6 +75,8 @@ struct ScenarioSpec {
     Eigen::VectorXd f_min, f_max;  // N, per rotor
     PdGains gains;
     HoverReference reference;
+    ControllerType controller = ControllerType::pd;  // lqr: lqr_gain instead of gains
+    LqrGain lqr_gain = LqrGain::Zero();
     double dt = 1e-3;       // s
     double duration = 1.0;  // s
     State initial_state = State::Zero();

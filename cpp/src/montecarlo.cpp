@@ -1,0 +1,173 @@
+#include "quadcap/montecarlo.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <stdexcept>
+#include <thread>
+#include <vector>
+
+namespace quadcap {
+
+namespace {
+
+constexpr std::uint64_t kGolden = 0x9E3779B97F4A7C15ULL;
+
+// SplitMix64's output function (a 64-bit finaliser).
+std::uint64_t mix64(std::uint64_t z) {
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+}
+
+// The closed loop of one airframe and controller, set up once per batch and shared read-only by
+// the threads (every per-step object is fixed- or max-size: no allocation in the loop).
+class ClosedLoop {
+public:
+    explicit ClosedLoop(const EpsilonSpec& spec)
+        : spec_(spec),
+          bf_(spec.B_f),
+          allocator_(bf_, RotorVector(spec.f_min), RotorVector(spec.f_max)),
+          steps_(spec.steps()) {
+        x_ref_(2) = spec.reference.psi;
+        x_ref_(3) = spec.reference.h;
+    }
+
+    TrialOutcome run(const State& e0) const {
+        const EpsilonSpec& s = spec_;
+        State x = x_ref_ + e0;
+        RotorVector f(bf_.cols());
+        TrialOutcome out;
+        for (int i = 0; i < steps_; ++i) {
+            const Control u_c =
+                hover_control(s.body, s.controller, s.gains, s.lqr_gain, s.reference, x);
+            allocator_.allocate(u_c, f);
+            const Control u = bf_ * f;
+            x = rk4_step(s.body, x, u, s.dt);
+            if (!x.allFinite() || std::abs(x(0)) > s.attitude_limit ||
+                std::abs(x(1)) > s.attitude_limit) {
+                out.crashed = true;
+                break;
+            }
+        }
+        out.final_error = x - x_ref_;
+        out.final_error(2) = wrap_angle(out.final_error(2));
+        return out;
+    }
+
+private:
+    const EpsilonSpec& spec_;
+    Effectiveness bf_;
+    Allocator allocator_;
+    int steps_;
+    State x_ref_ = State::Zero();
+};
+
+}  // namespace
+
+TrialRandom::TrialRandom(std::uint64_t seed, std::uint64_t trial)
+    : state_(mix64(mix64(seed) + (trial + 1) * kGolden)) {}
+
+std::uint64_t TrialRandom::next() {
+    state_ += kGolden;
+    return mix64(state_);
+}
+
+double TrialRandom::uniform() { return static_cast<double>(next() >> 11) * 0x1.0p-53; }
+
+double TrialRandom::normal() {
+    if (has_spare_) {
+        has_spare_ = false;
+        return spare_;
+    }
+    double u, v, s;
+    do {
+        u = 2.0 * uniform() - 1.0;
+        v = 2.0 * uniform() - 1.0;
+        s = u * u + v * v;
+    } while (s >= 1.0 || s == 0.0);
+    const double scale = std::sqrt(-2.0 * std::log(s) / s);
+    spare_ = v * scale;
+    has_spare_ = true;
+    return u * scale;
+}
+
+State initial_error(std::uint64_t seed, std::uint64_t trial, double radius) {
+    TrialRandom random(seed, trial);
+    State direction;
+    for (int j = 0; j < 8; ++j) direction(j) = random.normal();
+    const double norm = radius * random.uniform();  // drawn after the direction
+    return direction * (norm / direction.norm());
+}
+
+int EpsilonSpec::steps() const { return static_cast<int>(std::llround(horizon / dt)); }
+
+void EpsilonSpec::validate() const {
+    const auto m = B_f.cols();
+    if (B_f.rows() != 4) throw std::invalid_argument("B_f: expected 4 rows [T, L, M, N]");
+    if (m < 4 || m > kLoopMaxRotors)
+        throw std::invalid_argument("B_f: expected 4 to 16 rotors (columns)");
+    if (f_min.size() != m || f_max.size() != m)
+        throw std::invalid_argument("f_min, f_max: expected one entry per rotor");
+    if (!(dt > 0.0)) throw std::invalid_argument("dt: must be > 0");
+    if (!(horizon > 0.0)) throw std::invalid_argument("horizon: must be > 0");
+    if (steps() < 1) throw std::invalid_argument("horizon: shorter than one step dt");
+    if (!(radius > 0.0) || !std::isfinite(radius))
+        throw std::invalid_argument("radius: must be a finite number > 0");
+    if (!(tolerance > 0.0)) throw std::invalid_argument("tolerance: must be > 0");
+    if (!(attitude_limit > 0.0)) throw std::invalid_argument("attitude_limit: must be > 0");
+    if (!(body.mass > 0.0) || !(body.inertia.minCoeff() > 0.0))
+        throw std::invalid_argument("body: mass and inertia must be > 0");
+}
+
+TrialOutcome run_trial(const EpsilonSpec& spec, const State& e0) {
+    spec.validate();
+    return ClosedLoop(spec).run(e0);
+}
+
+TrialBatch run_trials(const EpsilonSpec& spec, std::uint64_t seed, std::uint64_t first,
+                      std::int64_t count, int threads) {
+    spec.validate();
+    if (count < 0) throw std::invalid_argument("count: must be >= 0");
+    const ClosedLoop loop(spec);
+    TrialBatch out;
+    out.first = first;
+    out.initial_error.resize(count, 8);
+    out.final_error.resize(count, 8);
+    out.final_error_norm.resize(count);
+    out.success.resize(count);
+    out.crashed.resize(count);
+
+    // Trials are handed out in small blocks; each writes only its own rows, so the result does
+    // not depend on which thread ran which trial.
+    constexpr std::int64_t kBlock = 16;
+    std::atomic<std::int64_t> next{0};
+    auto work = [&] {
+        for (;;) {
+            const std::int64_t begin = next.fetch_add(kBlock);
+            if (begin >= count) return;
+            const std::int64_t end = std::min(begin + kBlock, count);
+            for (std::int64_t i = begin; i < end; ++i) {
+                const State e0 = initial_error(seed, first + static_cast<std::uint64_t>(i),
+                                               spec.radius);
+                const TrialOutcome r = loop.run(e0);
+                const double norm = r.final_error.norm();
+                out.initial_error.row(i) = e0.transpose();
+                out.final_error.row(i) = r.final_error.transpose();
+                out.final_error_norm(i) = norm;
+                out.crashed(i) = r.crashed;
+                out.success(i) = !r.crashed && norm <= spec.tolerance;
+            }
+        }
+    };
+    int n = threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency());
+    n = static_cast<int>(std::clamp<std::int64_t>(n, 1, std::max<std::int64_t>(1, count / kBlock)));
+    std::vector<std::thread> pool;
+    pool.reserve(n - 1);
+    for (int t = 1; t < n; ++t) pool.emplace_back(work);
+    work();
+    for (auto& t : pool) t.join();
+    return out;
+}
+
+}  // namespace quadcap
