@@ -395,3 +395,108 @@ def rho_convergence(
             f"{r['T']:>6g} {r['N']:>3} {r['subsets']:>12,} {r['rho']:>10.5f} "
             f"{r['relative_to_max_N']:>+9.2%} {r['seconds'] * 1e3:>7.1f}ms"
         )
+
+
+# ---------------------------------------------------------------- controller coefficient epsilon
+
+
+@main.command()
+@config_argument
+@click.option("--trials", type=click.IntRange(min=1), default=10_000, help="Monte-Carlo trials S.")
+@click.option(
+    "--seed",
+    type=click.IntRange(0, 2**63 - 1),
+    default=None,
+    help="Seed of the initial errors (default: a fresh random one, printed and stored).",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Local threads [default: every core].",
+)
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS",
+    default=None,
+    help="Run the trial chunks on a Dask cluster (e.g. tcp://host:8786; needs quadcap[dask]).",
+)
+@click.option(
+    "--controller",
+    type=click.Choice(["pd", "lqr"]),
+    default=None,
+    help="Controller to assess [default: the config's controller.type].",
+)
+@click.option(
+    "--rho",
+    type=float,
+    default=None,
+    help="Radius of the initial-error ball [default: assessment.epsilon_trials.rho, else rho_T "
+    "of the healthy airframe].",
+)
+@click.option(
+    "--tolerance",
+    type=float,
+    default=None,
+    help="Success radius as a fraction of rho [default: assessment.epsilon_trials.tolerance, "
+    "else 0.1].",
+)
+@click.option("--chunk", type=click.IntRange(min=1), default=None, help="Trials per task.")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="HDF5 results file (default: <config name>-epsilon-<controller>.h5 in the working "
+    "directory).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def epsilon(
+    config: str | None,
+    trials: int,
+    seed: int | None,
+    workers: int | None,
+    scheduler: str | None,
+    controller: str | None,
+    rho: float | None,
+    tolerance: float | None,
+    chunk: int | None,
+    output: str | None,
+    as_json: bool,
+) -> None:
+    """Controller coefficient epsilon of CONFIG's controller (SPEC 6.2, paper eq. 28).
+
+    Draws initial errors with norm uniform in [0, rho] (raw state units) and a uniform
+    direction, runs the noise-free nonlinear closed loop of the healthy airframe for the horizon
+    (default 0.8 s), and counts a success when the error is back within tolerance * rho of the
+    origin. Prints epsilon = successes / trials with a 95% Wilson interval and writes the
+    per-trial HDF5 file. Same seed, same numbers, for any --workers, --chunk or --scheduler.
+    """
+    from quadcap import epsilon as eps
+
+    if workers is not None and scheduler is not None:
+        raise ConfigError("--workers: local threads only; with --scheduler the cluster's run")
+    path = resolve_config(config)
+    cfg = load_config(path)
+    _output_path(output, "-o/--output")
+    if seed is None:
+        seed = secrets.randbelow(2**63)
+    run = eps.measure_epsilon(
+        cfg,
+        trials,
+        seed,
+        controller=controller,
+        workers=workers,
+        scheduler=scheduler,
+        chunk=chunk,
+        rho=rho,
+        tolerance=tolerance,
+    )
+    name = f"{Path(path).stem}-epsilon-{run.problem.controller}.h5"
+    out = Path(output) if output else Path.cwd() / name
+    eps.write_epsilon(run, out, cfg.text)
+    if as_json:
+        click.echo(json.dumps({**run.summary, "output": str(out)}))
+        return
+    click.echo(eps.format_summary(run.summary))
+    click.echo(f"wrote {out}")

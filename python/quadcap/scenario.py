@@ -11,13 +11,17 @@ import math
 import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from quadcap import _core
 from quadcap.airframe import STATES, Airframe
 from quadcap.config import ConfigError, Section, check_number
+from quadcap.controller import CONTROLLERS, LqrWeights, lqr_gain, parse_lqr
+
+if TYPE_CHECKING:
+    from quadcap.epsilon import TrialSettings
 
 CHANNELS = ("thrust", "roll", "pitch", "yaw")
 STATE_UNITS = ("rad", "rad", "rad", "m", "rad/s", "rad/s", "rad/s", "m/s")
@@ -89,6 +93,10 @@ class Scenario:
     fit_source: str  # "config" or the fit-rho file the coefficients came from
     capability_from: str  # "exact" or "fit"
     epsilon: float
+    controller: str = "pd"  # "pd" (gains) or "lqr" (lqr weights)
+    lqr: LqrWeights | None = None
+    epsilon_source: str = "config"  # or the `quadcap epsilon` file it came from
+    epsilon_trials: TrialSettings | None = None  # the `quadcap epsilon` settings
 
     @property
     def onset(self) -> float | None:
@@ -226,12 +234,15 @@ def parse_scenario(top: Section, airframe: Airframe, base: Path | None = None) -
     sim.done()
 
     ctl = top.section("controller")
-    gains_section = ctl.section("gains")
-    gains: dict[str, tuple[float, float]] = {}
-    for channel in CHANNELS:
-        kp, kd = gains_section.numbers(channel, length=2, minimum=0.0)
-        gains[channel] = (float(kp), float(kd))
-    gains_section.done()
+    controller = ctl.string("type", "pd", choices=CONTROLLERS)
+    gains: dict[str, tuple[float, float]] = {c: (0.0, 0.0) for c in CHANNELS}
+    if controller == "pd" or ctl.has("gains"):  # an LQR scenario may leave the PD gains out
+        gains_section = ctl.section("gains")
+        for channel in CHANNELS:
+            kp, kd = gains_section.numbers(channel, length=2, minimum=0.0)
+            gains[channel] = (float(kp), float(kd))
+        gains_section.done()
+    lqr = parse_lqr(ctl, airframe)
     ref = ctl.section("reference", {})
 
     def reference(key: str, index: int) -> float:
@@ -285,7 +296,10 @@ def parse_scenario(top: Section, airframe: Airframe, base: Path | None = None) -
         fit_source = "config"
     fit.done()
     capability_from = asm.string("capability_from", "exact", choices=("exact", "fit"))
-    epsilon = asm.number("epsilon", positive=True, maximum=1.0)
+    from quadcap.epsilon import parse_epsilon, parse_trial_settings
+
+    epsilon, epsilon_source = parse_epsilon(asm, base or Path.cwd(), airframe, controller)
+    epsilon_trials = parse_trial_settings(asm)
     asm.done()
 
     return Scenario(
@@ -316,6 +330,10 @@ def parse_scenario(top: Section, airframe: Airframe, base: Path | None = None) -
         fit_source=fit_source,
         capability_from=capability_from,
         epsilon=epsilon,
+        controller=controller,
+        lqr=lqr,
+        epsilon_source=epsilon_source,
+        epsilon_trials=epsilon_trials,
     )
 
 
@@ -353,6 +371,9 @@ def build_spec(airframe: Airframe, s: Scenario) -> Any:
     gains.kp = [s.gains[c][0] for c in CHANNELS]
     gains.kd = [s.gains[c][1] for c in CHANNELS]
     spec.gains = gains
+    spec.controller = getattr(_core.ControllerType, s.controller)
+    if s.controller == "lqr" and s.lqr is not None:
+        spec.lqr_gain = lqr_gain(airframe, s.lqr.q, s.lqr.r)
     ref = _core.HoverReference()
     ref.h, ref.psi = s.h_ref, s.psi_ref
     spec.reference = ref
@@ -533,6 +554,8 @@ def write_results(run: Run, path: str | Path, config_text: str) -> None:
         write_series(asm, "rho_true", np.asarray(r.rho_true), measure_units)
         asm.attrs["measure"] = run.scenario.measure
         asm.attrs["epsilon"] = run.scenario.epsilon
+        asm.attrs["epsilon_source"] = run.scenario.epsilon_source
+        asm.attrs["controller"] = run.scenario.controller
         asm.attrs["capability_from"] = run.scenario.capability_from
         if run.summary["crash_time"] is not None:
             f.attrs["crash_time"] = run.summary["crash_time"]
