@@ -51,5 +51,8 @@ assessment:
   # healthy ACAI scaled by tau; replace with `quadcap fit-rho` output.
   rho_fit: {family: quadratic, coefficients: [0.0, 1.4861, 0.0]}
   capability_from: exact
-  # Placeholder, not measured (see configs/paper.yaml); the epsilon issue replaces it.
-  epsilon: 0.5
+  # Controller coefficient epsilon of this PD (SPEC 6.2; defaults as in configs/paper.yaml:
+  # rho_T = 1.546 at T = 0.8 s, N = 8; success within 0.1 rho), measured by
+  #   quadcap epsilon configs/hexa-scenario.yaml --trials 10000 --seed 2014
+  # 3984 of 10000 trials: 95% Wilson interval [0.389, 0.408].
+  epsilon: 0.3984

@@ -65,7 +65,9 @@ assessment:
     family: double_exponential
     coefficients: [5.0294, 1.8054, -5.1382, 1.7156]
   capability_from: exact   # P uses the exact margin of k_hat; the fit is recorded alongside
-  # Controller coefficient epsilon (paper eq. 19, 28): NOT measured yet. 0.5 is a placeholder in
-  # the middle of (0, 1], chosen so that the healthy hover (state error ~0.01) has P near 1; the
-  # epsilon issue (SPEC 6.2, Monte-Carlo of this PD controller) replaces it with a measured value.
-  epsilon: 0.5
+  # Controller coefficient epsilon (paper eqs. 19, 28; SPEC 6.2): the airframe and PD of
+  # configs/paper.yaml (the Monte Carlo is noise-free, so the filter tuning does not enter),
+  # measured by
+  #   quadcap epsilon configs/paper-literal.yaml --trials 10000 --seed 2014
+  # 3976 of 10000 trials: 95% Wilson interval [0.388, 0.407].
+  epsilon: 0.3976

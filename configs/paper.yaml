@@ -16,12 +16,19 @@ airframe:
 # As SPEC 7 reads it. Noise in physical units (SPEC 5.1): the paper's Q and R_d are read as
 # spectral densities, its R as a per-sample variance, and the filter is tuned consistently.
 controller:
+  type: pd             # pd (the paper's, gains below) or lqr (weights below; quadcap epsilon --controller)
   gains:               # [kp, kd] per channel, PD on the error (rate targets zero)
     thrust: [10.0, 8.0]
     roll: [5.0, 0.8]
     pitch: [2.0, 0.8]
     yaw: [2.0, 0.4]
   reference: {h: 10.0, psi: initial}   # hover at h = 10 m, psi_ref = psi(0)
+  # LQR on the hover linearisation (SPEC 3), u = m g / (cos phi cos theta) - K (x - x_ref).
+  # These are the defaults (Bryson's rule): Q = 1 / 1^2 on phi, theta, psi, h and 1 / 10^2 on
+  # p, q, r, v_h; R = 1 / (channel half-range)^2 on [T, L, M, N] = [12 N, 1.68, 1.68, 12 N m].
+  lqr:
+    Q: [1, 1, 1, 1, 0.01, 0.01, 0.01, 0.01]
+    R: [0.006944444444444444, 0.35430839002267575, 0.35430839002267575, 0.006944444444444444]
 
 sim:
   dt: 0.001            # s, the paper's 1 ms step (truth: RK4, zero-order hold)
@@ -61,7 +68,14 @@ assessment:
     family: double_exponential
     coefficients: [5.0294, 1.8054, -5.1382, 1.7156]
   capability_from: exact   # P uses the exact margin of k_hat; the fit is recorded alongside
-  # Controller coefficient epsilon (paper eq. 19, 28): NOT measured yet. 0.5 is a placeholder in
-  # the middle of (0, 1], chosen so that the healthy hover (state error ~0.01) has P near 1; the
-  # epsilon issue (SPEC 6.2, Monte-Carlo of this PD controller) replaces it with a measured value.
-  epsilon: 0.5
+  # Controller coefficient epsilon (paper eqs. 19, 28; SPEC 6.2) of the PD above, measured by
+  #   quadcap epsilon configs/paper.yaml --trials 10000 --seed 2014
+  # 3976 of 10000 trials back within 0.1 rho after 0.8 s: 95% Wilson interval [0.388, 0.407].
+  # (The LQR above: 0.5275 [0.518, 0.537], same command with --controller lqr.) Or read it from
+  # a results file: `epsilon_file: paper-epsilon-pd.h5` instead of `epsilon`.
+  epsilon: 0.3976
+  epsilon_trials:      # the Monte Carlo of quadcap epsilon (these are the defaults)
+    horizon: 0.8       # s, closed-loop time per trial (at sim.dt)
+    rho: recovery      # ball radius: rho_T of the healthy airframe (T = horizon, N = steps), or a number
+    steps: 8           # N of rho_T (rho_T = 0.9994 here)
+    tolerance: 0.1     # success: ||x(T) - x_ref|| <= tolerance * rho (raw state units)

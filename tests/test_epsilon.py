@@ -214,9 +214,14 @@ def test_lqr_scenario_config_runs(paper, paper_data):
     np.testing.assert_allclose(cfg.scenario.lqr.r, [0.01, 1, 1, 0.01])
     run = simulate(cfg, 1)
     assert run.summary["crash_time"] is None
-    # an LQR scenario needs no PD gains
-    ctl = {"type": "lqr", "reference": {"h": 10.0, "psi": "initial"}}
-    assert paper(controller=ctl).scenario.lqr.source == "default"
+    # an LQR scenario needs neither PD gains nor weights
+    data = copy.deepcopy(paper_data)
+    data["controller"] = {"type": "lqr", "reference": {"h": 10.0, "psi": "initial"}}
+    s = parse_config(data).scenario
+    assert s.lqr.source == "default" and s.gains["roll"] == (0.0, 0.0)
+    # the paper config spells out the default weights
+    np.testing.assert_allclose(paper().scenario.lqr.q, s.lqr.q)
+    np.testing.assert_allclose(paper().scenario.lqr.r, s.lqr.r)
 
 
 @pytest.mark.parametrize(
