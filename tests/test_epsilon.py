@@ -152,8 +152,12 @@ def test_dask_local_cluster_gives_the_local_numbers(paper_cfg):
 @pytest.mark.parametrize(
     ("successes", "trials", "low", "high"),
     # Newcombe, Statistics in Medicine 17 (1998) 857, table I, method 3 (Wilson score)
-    [(81, 263, 0.2553, 0.3662), (15, 148, 0.0624, 0.1605), (0, 20, 0.0, 0.1611),
-     (1, 29, 0.0061, 0.1718)],
+    [
+        (81, 263, 0.2553, 0.3662),
+        (15, 148, 0.0624, 0.1605),
+        (0, 20, 0.0, 0.1611),
+        (1, 29, 0.0061, 0.1718),
+    ],
 )
 def test_wilson_interval_published_values(successes, trials, low, high):
     lo, hi = wilson_interval(successes, trials)
@@ -228,8 +232,14 @@ def test_lqr_scenario_config_runs(paper, paper_data):
     ("controller", "message"),
     [
         ({"type": "mpc"}, r"controller\.type: expected one of pd, lqr, got 'mpc'"),
-        ({"type": "lqr", "lqr": {"R": [1, 1, 0, 1]}}, r"controller\.lqr\.R\[2\]: expected a number > 0"),
-        ({"type": "lqr", "lqr": {"Q": [1, 1]}}, r"controller\.lqr\.Q: expected a number or a list of 8"),
+        (
+            {"type": "lqr", "lqr": {"R": [1, 1, 0, 1]}},
+            r"controller\.lqr\.R\[2\]: expected a number > 0",
+        ),
+        (
+            {"type": "lqr", "lqr": {"Q": [1, 1]}},
+            r"controller\.lqr\.Q: expected a number or a list of 8",
+        ),
         ({"type": "lqr", "lqr": {"S": 1}}, r"controller\.lqr\.S: unknown key"),
     ],
 )
@@ -253,12 +263,16 @@ def test_rho_defaults_to_rho_t_of_the_healthy_airframe(paper_cfg):
 
 
 def test_epsilon_trial_settings_from_the_config(paper, paper_data):
-    asm = {**paper_data["assessment"], "epsilon_trials": {"rho": 0.5, "tolerance": 0.2,
-                                                           "horizon": 0.4}}
+    asm = {
+        **paper_data["assessment"],
+        "epsilon_trials": {"rho": 0.5, "tolerance": 0.2, "horizon": 0.4},
+    }
     p, source, _ = trial_problem(paper(assessment=asm))
     assert (p.rho, p.tolerance, p.horizon) == (0.5, pytest.approx(0.1), 0.4)
     assert "config" in source
-    with pytest.raises(ConfigError, match=r"assessment\.epsilon_trials\.tolerance: expected a number > 0"):
+    with pytest.raises(
+        ConfigError, match=r"assessment\.epsilon_trials\.tolerance: expected a number > 0"
+    ):
         paper(assessment={**asm, "epsilon_trials": {"tolerance": 0}})
     with pytest.raises(ConfigError, match=r"assessment\.epsilon_trials\.rho: expected a number"):
         paper(assessment={**asm, "epsilon_trials": {"rho": "big"}})
@@ -288,8 +302,11 @@ def test_results_file_and_epsilon_from_it(paper_cfg, paper_data, tmp_path):
     cfg = config(epsilon_file=str(out))
     assert cfg.scenario.epsilon == run.summary["epsilon"]
     assert cfg.scenario.epsilon_source == str(out)
-    with pytest.raises(ConfigError, match=r"epsilon_file: .* measured the pd controller, the "
-                       "scenario uses lqr"):
+    with pytest.raises(
+        ConfigError,
+        match=r"epsilon_file: .* measured the pd controller, the "
+        "scenario uses lqr",
+    ):
         config("lqr", epsilon_file=str(out))
     with pytest.raises(ConfigError, match=r"assessment: give epsilon or epsilon_file, not both"):
         config(epsilon=0.5, epsilon_file=str(out))

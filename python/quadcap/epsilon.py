@@ -70,7 +70,11 @@ def parse_trial_settings(asm: Section) -> TrialSettings:
     s = asm.section("epsilon_trials")
     horizon = s.number("horizon", DEFAULT_HORIZON, positive=True)
     rho_value = s.raw("rho", "recovery")
-    rho = None if rho_value == "recovery" else check_number(rho_value, s.key_path("rho"), positive=True)
+    rho = (
+        None
+        if rho_value == "recovery"
+        else check_number(rho_value, s.key_path("rho"), positive=True)
+    )
     steps = int(s.number("steps", DEFAULT_RHO_STEPS, integer=True, minimum=1))
     tolerance = s.number("tolerance", DEFAULT_TOLERANCE, positive=True)
     s.done()
@@ -137,8 +141,10 @@ def wilson_interval(
 ) -> tuple[float, float]:
     """Wilson score interval for a binomial proportion (no continuity correction)."""
     if trials < 1 or not 0 <= successes <= trials:
-        raise ValueError(f"wilson_interval: need 0 <= successes <= trials, trials >= 1, got "
-                         f"{successes} of {trials}")
+        raise ValueError(
+            f"wilson_interval: need 0 <= successes <= trials, trials >= 1, got "
+            f"{successes} of {trials}"
+        )
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence: expected a number in (0, 1), got {confidence}")
     z = statistics.NormalDist().inv_cdf(0.5 + confidence / 2.0)
@@ -251,7 +257,9 @@ def trial_problem(
         )
     controller = s.controller if controller is None else controller
     if controller not in CONTROLLERS:
-        raise ConfigError(f"controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
+        raise ConfigError(
+            f"controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}"
+        )
     settings = s.epsilon_trials or TrialSettings()
     if rho is not None:
         check_number(rho, "--rho", positive=True)
@@ -328,7 +336,9 @@ def _run_local(
     return [run_chunk(problem, seed, first, count, workers) for first, count in bounds]
 
 
-def _run_dask(problem: TrialProblem, seed: int, bounds: list[tuple[int, int]], client: Any) -> list[Chunk]:
+def _run_dask(
+    problem: TrialProblem, seed: int, bounds: list[tuple[int, int]], client: Any
+) -> list[Chunk]:
     futures = [
         client.submit(run_chunk, problem, seed, first, count, 1, pure=False)
         for first, count in bounds
@@ -523,4 +533,3 @@ def write_epsilon(run: EpsilonRun, path: str | Path, config_text: str) -> None:
         write_series(ctl, "pd_gains", p.pd_gains, "kp, kd per channel T, L, M, N")
         if p.controller == "lqr":
             write_series(ctl, "lqr_gain", p.lqr_gain, "u [N, N m] per state unit")
-
