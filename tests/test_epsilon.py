@@ -378,6 +378,27 @@ def test_cli_unreachable_scheduler_fails_fast(write_yaml, paper_data, tmp_path, 
     assert not list(tmp_path.glob("*.h5*"))
 
 
+def test_fit_rho_on_a_dask_cluster_gives_the_local_fit(write_yaml, paper_data):
+    distributed = pytest.importorskip("distributed")
+    path = write_yaml({"airframe": paper_data["airframe"]})
+    args = ["fit-rho", str(path), "--samples", "40", "--seed", "3", "--steps", "4", "--json"]
+    local = CliRunner().invoke(main, args)
+    assert local.exit_code == 0, local.output
+    with distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=2,
+        processes=False,
+        host="127.0.0.1",
+        protocol="tcp://",
+        dashboard_address=None,
+    ) as cluster:
+        remote = CliRunner().invoke(main, [*args, "--scheduler", cluster.scheduler_address])
+    assert remote.exit_code == 0, remote.output
+    assert json.loads(remote.output)["fits"] == json.loads(local.output)["fits"]
+    bad = CliRunner().invoke(main, [*args, "--scheduler", "tcp://127.0.0.1:1"])
+    assert bad.exit_code == 2 and "--scheduler: cannot reach" in bad.output
+
+
 def test_cli_needs_a_scenario_config(write_yaml, paper_data):
     path = write_yaml({"airframe": paper_data["airframe"]})
     res = CliRunner().invoke(main, ["epsilon", str(path), "--trials", "5"])

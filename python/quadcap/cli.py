@@ -208,6 +208,12 @@ def _margin_function(airframe: Any, measure: str, horizon: float, steps: int, al
     help="Levels per rotor of the multilinear surrogate's grid [default: 9, fewer for m > 4].",
 )
 @click.option("--allow-large", is_flag=True, help="Enumerate even beyond 1e9 subsets.")
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS",
+    default=None,
+    help="Evaluate the margins on a Dask cluster (needs quadcap[dask]); same numbers.",
+)
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="HDF5 results file.")
 @click.option("--plot", type=click.Path(dir_okay=False), help="PNG of rho against tau.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of a table.")
@@ -223,6 +229,7 @@ def fit_rho(
     folds: int,
     grid_levels: int | None,
     allow_large: bool,
+    scheduler: str | None,
     output: str | None,
     plot: str | None,
     as_json: bool,
@@ -251,6 +258,13 @@ def fit_rho(
         recovery.check_subset_count(states, af.rotor_count, steps, allow_large, "--steps")
     if seed is None:
         seed = secrets.randbits(31)
+    margins = None
+    if scheduler is not None:  # connect (or fail) before any work
+        from quadcap import cluster
+
+        client = cluster.connect(scheduler)
+        click.get_current_context().call_on_close(client.close)
+        margins = cluster.ClusterMargins(client, af, measure, horizon, steps)
     table, units = _margin_function(af, measure, horizon, steps, allow_large)
     with click.progressbar(
         length=samples,
@@ -259,7 +273,7 @@ def fit_rho(
         hidden=as_json or not sys.stderr.isatty(),
     ) as bar:
         result = fitting.fit_rho(
-            table.margins,
+            table.margins if margins is None else margins,
             af.rotor_count,
             samples=samples,
             seed=seed,

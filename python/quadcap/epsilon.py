@@ -36,6 +36,7 @@ import numpy as np
 
 from quadcap import _core
 from quadcap.airframe import STATES, Airframe
+from quadcap.cluster import CONNECT_TIMEOUT, cluster_threads, connect
 from quadcap.config import ConfigError, Section, check_number
 from quadcap.controller import CONTROLLERS, lqr_gain
 
@@ -44,7 +45,6 @@ DEFAULT_HORIZON = 0.8  # s, the paper's check time
 DEFAULT_RHO_STEPS = 8  # N of rho_T (quadcap.recovery's default)
 DEFAULT_TOLERANCE = 0.1  # success radius as a fraction of rho
 DEFAULT_CONFIDENCE = 0.95
-CONNECT_TIMEOUT = 3.0  # s, to reach a Dask scheduler
 SEED_LIMIT = 2**63
 STATE_UNITS = "rad, rad, rad, m, rad/s, rad/s, rad/s, m/s"
 NORM_NOTE = "Euclidean norm of the raw 8-D state error (rad, m, rad/s, m/s mixed, as the paper)"
@@ -306,28 +306,6 @@ def trial_problem(
 
 
 # ---------------------------------------------------------------- execution
-
-
-def connect(address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
-    """A dask.distributed Client for `address`, or ConfigError within about `timeout` s."""
-    try:
-        from distributed import Client
-    except ImportError:
-        raise ConfigError(
-            "--scheduler: needs Dask; install the optional extra: pip install 'quadcap[dask]'"
-        ) from None
-    try:
-        return Client(address, timeout=timeout, set_as_default=False)
-    except Exception as exc:  # OSError, TimeoutError, ValueError for a malformed address
-        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ConfigError(
-            f"--scheduler: cannot reach a Dask scheduler at {address!r} within {timeout:g} s "
-            f"({text})"
-        ) from None
-
-
-def cluster_threads(client: Any) -> int:
-    return max(1, sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values()))
 
 
 def _run_local(

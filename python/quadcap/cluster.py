@@ -1,0 +1,77 @@
+"""Sweeps beyond one machine: the optional Dask path (`pip install 'quadcap[dask]'`).
+
+`quadcap epsilon --scheduler ADDRESS` sends trial chunks (quadcap.epsilon) and
+`quadcap fit-rho --scheduler ADDRESS` sends its sample chunks (`ClusterMargins`) to a
+dask.distributed cluster. Both compute functions of their inputs only (trial streams keyed by
+(seed, trial); exact margins of given k), so the cluster returns the local run's numbers.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+
+from quadcap.airframe import Airframe
+from quadcap.config import ConfigError
+
+CONNECT_TIMEOUT = 3.0  # s, to reach a scheduler
+
+
+def connect(address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
+    """A dask.distributed Client for `address`, or ConfigError within about `timeout` s."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ConfigError(
+            "--scheduler: needs Dask; install the optional extra: pip install 'quadcap[dask]'"
+        ) from None
+    try:
+        return Client(address, timeout=timeout, set_as_default=False)
+    except Exception as exc:  # OSError, TimeoutError, ValueError for a malformed address
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(
+            f"--scheduler: cannot reach a Dask scheduler at {address!r} within {timeout:g} s "
+            f"({text})"
+        ) from None
+
+
+def cluster_threads(client: Any) -> int:
+    """Worker threads of the cluster (at least 1)."""
+    workers = client.scheduler_info()["workers"].values()
+    return max(1, sum(w.get("nthreads", 1) for w in workers))
+
+
+@functools.lru_cache(maxsize=4)
+def _facet_table(airframe: Airframe, measure: str, horizon: float, steps: int) -> Any:
+    from quadcap import recovery
+
+    if measure == "acai":
+        return recovery.acai_table(airframe)
+    return recovery.recovery_table(airframe, horizon, steps, allow_large=True)
+
+
+def table_margins(
+    airframe: Airframe, measure: str, horizon: float, steps: int, k: np.ndarray
+) -> np.ndarray:
+    """Exact margins of rows k on a worker (its facet table is built once per process)."""
+    return np.asarray(_facet_table(airframe, measure, horizon, steps).margins(k), dtype=float)
+
+
+class ClusterMargins:
+    """margins(k) of a facet table, evaluated on a Dask cluster in row chunks (a drop-in for
+    `FacetTable.margins` in quadcap.fitting.fit_rho)."""
+
+    def __init__(
+        self, client: Any, airframe: Airframe, measure: str, horizon: float, steps: int
+    ) -> None:
+        self.client = client
+        self.args = (airframe, measure, float(horizon), int(steps))
+        self.chunks = cluster_threads(client)
+
+    def __call__(self, k: np.ndarray) -> np.ndarray:
+        k = np.atleast_2d(np.asarray(k, dtype=float))
+        parts = [p for p in np.array_split(k, min(self.chunks, len(k))) if len(p)]
+        futures = [self.client.submit(table_margins, *self.args, p, pure=False) for p in parts]
+        return np.concatenate(self.client.gather(futures))
