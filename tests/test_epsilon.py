@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import importlib.util
 import json
 import math
 import time
@@ -31,6 +32,7 @@ from quadcap.epsilon import (
 )
 from quadcap.scenario import simulate
 
+HAVE_DASK = importlib.util.find_spec("distributed") is not None
 RHO = 0.9994  # rho_T (T = 0.8 s, N = 8) of the paper quadrotor, to skip recomputing it
 
 
@@ -221,8 +223,11 @@ def test_lqr_scenario_config_runs(paper, paper_data):
     # an LQR scenario needs neither PD gains nor weights
     data = copy.deepcopy(paper_data)
     data["controller"] = {"type": "lqr", "reference": {"h": 10.0, "psi": "initial"}}
-    s = parse_config(data).scenario
+    lqr_only = parse_config(data)
+    s = lqr_only.scenario
     assert s.lqr.source == "default" and s.gains["roll"] == (0.0, 0.0)
+    with pytest.raises(ConfigError, match=r"controller\.gains: the pd controller needs gains"):
+        trial_problem(lqr_only, controller="pd", rho=RHO)
     # the paper config spells out the default weights
     np.testing.assert_allclose(paper().scenario.lqr.q, s.lqr.q)
     np.testing.assert_allclose(paper().scenario.lqr.r, s.lqr.r)
@@ -350,6 +355,11 @@ def test_cli_default_output_and_text(write_yaml, paper_data, tmp_path, monkeypat
         (["--rho", "-1"], "--rho: expected a number > 0"),
         (["--tolerance", "0"], "tolerance: expected a number > 0"),
         (["--scheduler", "tcp://127.0.0.1:1", "--workers", "2"], "--workers"),
+        pytest.param(
+            ["--scheduler", "nohost"],
+            "--scheduler: not a scheduler address 'nohost'",
+            marks=pytest.mark.skipif(not HAVE_DASK, reason="needs dask.distributed"),
+        ),
         (["-o", "/nonexistent/dir/e.h5"], "-o/--output: directory"),
     ],
 )
@@ -397,6 +407,21 @@ def test_fit_rho_on_a_dask_cluster_gives_the_local_fit(write_yaml, paper_data):
     assert json.loads(remote.output)["fits"] == json.loads(local.output)["fits"]
     bad = CliRunner().invoke(main, [*args, "--scheduler", "tcp://127.0.0.1:1"])
     assert bad.exit_code == 2 and "--scheduler: cannot reach" in bad.output
+
+
+def test_a_scheduler_without_workers_is_refused(paper_cfg):
+    distributed = pytest.importorskip("distributed")
+    from quadcap import cluster
+
+    with distributed.LocalCluster(
+        n_workers=0, processes=False, host="127.0.0.1", protocol="tcp://", dashboard_address=None
+    ) as empty:
+        with pytest.raises(ConfigError, match=r"--scheduler: .* has no workers"):
+            cluster.connect(empty.scheduler_address, timeout=0.5)
+        with pytest.raises(ConfigError, match=r"has no workers"):
+            measure_epsilon(
+                paper_cfg, 5, 1, rho=RHO, scheduler=empty.scheduler_address, connect_timeout=0.5
+            )
 
 
 def test_cli_needs_a_scenario_config(write_yaml, paper_data):

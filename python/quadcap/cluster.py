@@ -27,14 +27,28 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
         raise ConfigError(
             "--scheduler: needs Dask; install the optional extra: pip install 'quadcap[dask]'"
         ) from None
+    from distributed.comm.addressing import get_address_host_port
+
+    try:  # a malformed address is refused before a Client exists (its clean-up would stall)
+        get_address_host_port(address)
+    except Exception as exc:
+        raise ConfigError(f"--scheduler: not a scheduler address {address!r} ({exc})") from None
     try:
-        return Client(address, timeout=timeout, set_as_default=False)
+        client = Client(address, timeout=timeout, set_as_default=False)
     except Exception as exc:  # OSError, TimeoutError, ValueError for a malformed address
         text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ConfigError(
             f"--scheduler: cannot reach a Dask scheduler at {address!r} within {timeout:g} s "
             f"({text})"
         ) from None
+    try:  # a scheduler without workers would leave every task waiting
+        client.wait_for_workers(1, timeout=timeout)
+    except Exception:
+        client.close()
+        raise ConfigError(
+            f"--scheduler: the Dask scheduler at {address!r} has no workers (waited {timeout:g} s)"
+        ) from None
+    return client
 
 
 def cluster_threads(client: Any) -> int:

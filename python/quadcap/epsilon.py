@@ -282,6 +282,9 @@ def trial_problem(
         gain = lqr_gain(af, q, r)
     from quadcap.scenario import CHANNELS
 
+    pd_gains = np.array([s.gains[c] for c in CHANNELS], dtype=float)
+    if controller == "pd" and not np.any(pd_gains):
+        raise ConfigError("controller.gains: the pd controller needs gains; the config has none")
     problem = TrialProblem(
         airframe=af.name,
         mass=af.mass,
@@ -291,7 +294,7 @@ def trial_problem(
         f_min=af.f_min,
         f_max=af.f_max,
         controller=controller,
-        pd_gains=np.array([s.gains[c] for c in CHANNELS], dtype=float),
+        pd_gains=pd_gains,
         lqr_gain=gain,
         h_ref=s.h_ref,
         psi_ref=s.psi_ref,
