@@ -432,9 +432,24 @@ def test_cli_needs_a_scenario_config(write_yaml, paper_data):
 
 
 def test_packaged_paper_config_epsilon_is_measured():
+    """paper.yaml's epsilon is what the command noted beside it gives (10,000 trials, ~1 s)."""
     from quadcap.config import packaged_config
 
     cfg = load_config(packaged_config("paper.yaml"))
     text = packaged_config("paper.yaml").read_text()
-    assert "quadcap epsilon" in text  # the command that measured it sits beside the value
-    assert 0.0 < cfg.scenario.epsilon < 1.0
+    assert "quadcap epsilon configs/paper.yaml --trials 10000 --seed 2014" in text
+    run = measure_epsilon(cfg, 10_000, 2014)
+    assert run.summary["epsilon"] == cfg.scenario.epsilon
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("name", "controller", "value"),
+    [("paper.yaml", "lqr", 0.5275), ("hexa-scenario.yaml", None, None)],
+)
+def test_packaged_epsilons_reproduce(name, controller, value):
+    from quadcap.config import packaged_config
+
+    cfg = load_config(packaged_config(name))
+    run = measure_epsilon(cfg, 10_000, 2014, controller=controller)
+    assert run.summary["epsilon"] == (cfg.scenario.epsilon if value is None else value)
