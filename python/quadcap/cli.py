@@ -491,7 +491,7 @@ def epsilon(
     from quadcap import epsilon as eps
 
     if workers is not None and scheduler is not None:
-        raise ConfigError("--workers: local threads only; with --scheduler the cluster's run")
+        raise ConfigError("--workers: local threads; with --scheduler the cluster's workers run")
     path = resolve_config(config)
     cfg = load_config(path)
     _output_path(output, "-o/--output")
