@@ -225,12 +225,19 @@ def test_lqr_scenario_config_runs(paper, paper_data):
     data["controller"] = {"type": "lqr", "reference": {"h": 10.0, "psi": "initial"}}
     lqr_only = parse_config(data)
     s = lqr_only.scenario
-    assert s.lqr.source == "default" and s.gains["roll"] == (0.0, 0.0)
+    assert s.lqr is None and s.gains["roll"] == (0.0, 0.0)
     with pytest.raises(ConfigError, match=r"controller\.gains: the pd controller needs gains"):
         trial_problem(lqr_only, controller="pd", rho=RHO)
+    assert simulate(lqr_only, 1).summary["duration"] > 0
     # the paper config spells out the default weights
-    np.testing.assert_allclose(paper().scenario.lqr.q, s.lqr.q)
-    np.testing.assert_allclose(paper().scenario.lqr.r, s.lqr.r)
+    q, r = default_lqr_weights(lqr_only.airframe)
+    np.testing.assert_allclose(paper().scenario.lqr.q, q)
+    np.testing.assert_allclose(paper().scenario.lqr.r, r)
+    # a PD scenario on an airframe without yaw authority does not need LQR weights
+    data = copy.deepcopy(paper_data)
+    data["airframe"]["rotor_defaults"]["k_mu"] = 0.0
+    del data["controller"]["lqr"]
+    assert parse_config(data).scenario.lqr is None
 
 
 @pytest.mark.parametrize(

@@ -67,7 +67,7 @@ class LqrWeights:
     source: str  # "config" or "default"
 
 
-def _weights(section: Section, key: str, length: int, default: np.ndarray, **bounds: Any) -> Any:
+def _weights(section: Section, key: str, length: int, default: Any, **bounds: Any) -> Any:
     value = section.raw(key, None)
     path = section.key_path(key)
     if value is None:
@@ -79,14 +79,24 @@ def _weights(section: Section, key: str, length: int, default: np.ndarray, **bou
     return np.array([check_number(v, f"{path}[{i}]", **bounds) for i, v in enumerate(value)])
 
 
-def parse_lqr(controller: Section, airframe: Airframe) -> LqrWeights:
-    """The optional `controller.lqr: {Q, R}` weights (defaults: `default_lqr_weights`)."""
-    q0, r0 = default_lqr_weights(airframe)
+def parse_lqr(controller: Section, airframe: Airframe) -> LqrWeights | None:
+    """The optional `controller.lqr: {Q, R}` weights; None (the defaults, computed when an LQR
+    is built) if the section is absent. A missing Q or R takes its default."""
     if not controller.has("lqr"):
         controller.raw("lqr", None)
-        return LqrWeights(q0, r0, "default")
+        return None
     s = controller.section("lqr")
-    q = _weights(s, "Q", STATE_COUNT, q0, minimum=0.0)
-    r = _weights(s, "R", CHANNEL_COUNT, r0, positive=True)
+    q = _weights(s, "Q", STATE_COUNT, None, minimum=0.0)
+    r = _weights(s, "R", CHANNEL_COUNT, None, positive=True)
     s.done()
+    if q is None or r is None:
+        q0, r0 = default_lqr_weights(airframe)
+        q, r = (q0 if q is None else q), (r0 if r is None else r)
     return LqrWeights(np.asarray(q, dtype=float), np.asarray(r, dtype=float), "config")
+
+
+def weights_or_default(airframe: Airframe, weights: LqrWeights | None) -> LqrWeights:
+    if weights is not None:
+        return weights
+    q, r = default_lqr_weights(airframe)
+    return LqrWeights(q, r, "default")

@@ -38,7 +38,7 @@ from quadcap import _core
 from quadcap.airframe import STATES, Airframe
 from quadcap.cluster import CONNECT_TIMEOUT, cluster_threads, connect
 from quadcap.config import ConfigError, Section, check_number
-from quadcap.controller import CONTROLLERS, lqr_gain
+from quadcap.controller import CONTROLLERS, lqr_gain, weights_or_default
 
 DEFAULT_TRIALS = 10_000
 DEFAULT_HORIZON = 0.8  # s, the paper's check time
@@ -276,10 +276,8 @@ def trial_problem(
     af = config.airframe
     gain = np.zeros((4, 8))
     if controller == "lqr":
-        from quadcap.controller import default_lqr_weights
-
-        q, r = (s.lqr.q, s.lqr.r) if s.lqr is not None else default_lqr_weights(af)
-        gain = lqr_gain(af, q, r)
+        w = weights_or_default(af, s.lqr)
+        gain = lqr_gain(af, w.q, w.r)
     from quadcap.scenario import CHANNELS
 
     pd_gains = np.array([s.gains[c] for c in CHANNELS], dtype=float)

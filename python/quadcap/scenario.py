@@ -19,7 +19,7 @@ import numpy as np
 from quadcap import _core
 from quadcap.airframe import STATES, Airframe
 from quadcap.config import ConfigError, Section, check_number
-from quadcap.controller import CONTROLLERS, LqrWeights, lqr_gain, parse_lqr
+from quadcap.controller import CONTROLLERS, LqrWeights, lqr_gain, parse_lqr, weights_or_default
 
 if TYPE_CHECKING:
     from quadcap.epsilon import TrialSettings
@@ -417,8 +417,9 @@ def build_spec(airframe: Airframe, s: Scenario) -> Any:
     gains.kd = [s.gains[c][1] for c in CHANNELS]
     spec.gains = gains
     spec.controller = getattr(_core.ControllerType, s.controller)
-    if s.controller == "lqr" and s.lqr is not None:
-        spec.lqr_gain = lqr_gain(airframe, s.lqr.q, s.lqr.r)
+    if s.controller == "lqr":
+        w = weights_or_default(airframe, s.lqr)
+        spec.lqr_gain = lqr_gain(airframe, w.q, w.r)
     ref = _core.HoverReference()
     ref.h, ref.psi = s.h_ref, s.psi_ref
     spec.reference = ref
