@@ -17,6 +17,8 @@ import pytest
 import reference_epsilon as ref
 import scipy.linalg
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from quadcap import _core
 from quadcap.cli import main
 from quadcap.config import ConfigError, load_config, parse_config
@@ -81,6 +83,46 @@ def test_trial_matches_the_numpy_reference(paper_cfg, controller):
         np.testing.assert_allclose(batch.final_error[i], e, atol=1e-9)
         assert batch.crashed[i] == crashed
         assert batch.success[i] == (not crashed and np.linalg.norm(e) <= 0.1 * RHO)
+
+
+@st.composite
+def random_airframes(draw):
+    m = draw(st.sampled_from([4, 6, 8]))
+    jitter = draw(st.lists(st.floats(-10, 10), min_size=m, max_size=m))
+    return {
+        "name": "random",
+        "mass": draw(st.floats(1.0, 2.0)),
+        "gravity": 9.8,
+        "inertia": draw(st.lists(st.floats(0.02, 0.08), min_size=3, max_size=3)),
+        "rotor_defaults": {
+            "arm": draw(st.floats(0.2, 0.35)),
+            "k_mu": draw(st.floats(0.05, 1.0)),
+            "f_min": 0.0,
+            "f_max": draw(st.floats(5.0, 8.0)),
+        },
+        "rotors": [
+            {"angle": i * 360.0 / m + jitter[i], "spin": 1 if i % 2 == 0 else -1} for i in range(m)
+        ],
+    }
+
+
+@settings(max_examples=8, deadline=None)
+@given(
+    random_airframes(),
+    st.sampled_from(["pd", "lqr"]),
+    st.floats(0.05, 1.5),
+    st.integers(0, 2**63 - 1),
+)
+def test_trial_matches_the_reference_on_random_airframes(paper_data, frame, controller, rho, seed):
+    data = copy.deepcopy(paper_data)
+    data["airframe"] = frame
+    data["assessment"]["epsilon_trials"] = {"rho": rho, "horizon": 0.15}
+    p = trial_problem(parse_config(data), controller=controller)[0]
+    batch = run_chunk(p, seed, 7, 3, threads=2)
+    for i in range(3):
+        e, crashed = ref.trial(p, batch.initial_error[i])
+        np.testing.assert_allclose(batch.final_error[i], e, atol=1e-9)
+        assert batch.crashed[i] == crashed
 
 
 def test_a_large_error_crashes_and_fails(paper_cfg):
