@@ -322,7 +322,13 @@ def _run_dask(
         client.submit(run_chunk, problem, seed, first, count, 1, pure=False)
         for first, count in bounds
     ]
-    return list(client.gather(futures))
+    try:
+        return list(client.gather(futures))
+    except Exception as exc:  # e.g. workers without quadcap: say so in one line
+        raise ConfigError(
+            f"--scheduler: a chunk failed on the cluster ({type(exc).__name__}: {exc}); "
+            "the workers need the same quadcap installed"
+        ) from None
 
 
 def local_cores() -> int:
