@@ -4,6 +4,7 @@
 // result buffers are sized once per run.
 #pragma once
 
+#include "quadcap/bounded_lsq.hpp"
 #include "quadcap/controller.hpp"
 #include "quadcap/ekf.hpp"
 #include "quadcap/facet_table.hpp"
@@ -26,16 +27,6 @@ struct HealthSchedule {
     std::vector<double> health;  // in [0, 1]
     double at(double t) const;
 };
-
-// Working set of a box-constrained problem: each variable free, at a bound, or fixed (lo = hi).
-enum BoundStatus : signed char { kFree = 0, kAtLower = 1, kAtUpper = 2, kFixed = 3 };
-using BoundState = std::array<signed char, kMaxDim>;
-
-// min 1/2 e^T H e - r^T e subject to lo <= e <= hi, H symmetric positive definite (at most 16
-// variables): a primal active-set method warm-started from `start` (clipped) and the working
-// set `state`, which it updates. Exact at termination; no heap allocation.
-SmallVector box_qp(const SmallMatrix& h, const SmallVector& r, const SmallVector& lo,
-                   const SmallVector& hi, const SmallVector& start, BoundState& state);
 
 // Rotor health from the estimated fault vector (SPEC 5.2, paper eq. 23):
 // minimise ||B_f (I - K) f_c - d||^2 over k in [0, 1]^m.
