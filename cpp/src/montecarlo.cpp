@@ -11,15 +11,6 @@ namespace quadcap {
 
 namespace {
 
-constexpr std::uint64_t kGolden = 0x9E3779B97F4A7C15ULL;
-
-// SplitMix64's output function (a 64-bit finaliser).
-std::uint64_t mix64(std::uint64_t z) {
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-}
-
 // The closed loop of one airframe and controller, set up once per batch and shared read-only by
 // the threads (every per-step object is fixed- or max-size: no allocation in the loop).
 class ClosedLoop {
@@ -65,35 +56,8 @@ private:
 
 }  // namespace
 
-TrialRandom::TrialRandom(std::uint64_t seed, std::uint64_t trial)
-    : state_(mix64(mix64(seed) + (trial + 1) * kGolden)) {}
-
-std::uint64_t TrialRandom::next() {
-    state_ += kGolden;
-    return mix64(state_);
-}
-
-double TrialRandom::uniform() { return static_cast<double>(next() >> 11) * 0x1.0p-53; }
-
-double TrialRandom::normal() {
-    if (has_spare_) {
-        has_spare_ = false;
-        return spare_;
-    }
-    double u, v, s;
-    do {
-        u = 2.0 * uniform() - 1.0;
-        v = 2.0 * uniform() - 1.0;
-        s = u * u + v * v;
-    } while (s >= 1.0 || s == 0.0);
-    const double scale = std::sqrt(-2.0 * std::log(s) / s);
-    spare_ = v * scale;
-    has_spare_ = true;
-    return u * scale;
-}
-
 State initial_error(std::uint64_t seed, std::uint64_t trial, double radius) {
-    TrialRandom random(seed, trial);
+    TrialRandom random(SplitMix64(seed, trial));
     State direction;
     for (int j = 0; j < 8; ++j) direction(j) = random.normal();
     const double norm = radius * random.uniform();  // drawn after the direction

@@ -1,6 +1,7 @@
 #include "quadcap/scenario.hpp"
 
 #include "quadcap/controllability.hpp"
+#include "quadcap/random.hpp"
 
 #include <algorithm>
 #include <array>
@@ -13,35 +14,6 @@
 namespace quadcap {
 
 namespace {
-
-// Standard normal deviates by Marsaglia's polar method on a 64-bit Mersenne twister: the same
-// sequence for the same seed on every platform (std::normal_distribution is not portable).
-class NormalSource {
-public:
-    explicit NormalSource(std::uint64_t seed) : engine_(seed) {}
-    double operator()() {
-        if (has_spare_) {
-            has_spare_ = false;
-            return spare_;
-        }
-        double u, v, s;
-        do {
-            u = 2.0 * uniform() - 1.0;
-            v = 2.0 * uniform() - 1.0;
-            s = u * u + v * v;
-        } while (s >= 1.0 || s == 0.0);
-        const double scale = std::sqrt(-2.0 * std::log(s) / s);
-        spare_ = v * scale;
-        has_spare_ = true;
-        return u * scale;
-    }
-
-private:
-    double uniform() { return static_cast<double>(engine_() >> 11) * 0x1.0p-53; }
-    std::mt19937_64 engine_;
-    double spare_ = 0.0;
-    bool has_spare_ = false;
-};
 
 using Clock = std::chrono::steady_clock;
 
@@ -244,12 +216,12 @@ ScenarioResult run_scenario(const ScenarioSpec& spec, std::uint64_t seed,
     } else {
         out.process_noise.resize(n, 4);
         out.measurement_noise.resize(n, 8);
-        NormalSource normal(seed);
+        Deviates<std::mt19937_64> noise{std::mt19937_64(seed)};
         const Eigen::Vector4d q_sd = (spec.process_density * dt).cwiseSqrt();
         const Measurement r_sd = spec.measurement_variance.cwiseSqrt();
         for (int i = 0; i < n; ++i) {
-            for (int j = 0; j < 4; ++j) out.process_noise(i, j) = q_sd(j) * normal();
-            for (int j = 0; j < 8; ++j) out.measurement_noise(i, j) = r_sd(j) * normal();
+            for (int j = 0; j < 4; ++j) out.process_noise(i, j) = q_sd(j) * noise.normal();
+            for (int j = 0; j < 8; ++j) out.measurement_noise(i, j) = r_sd(j) * noise.normal();
         }
     }
 

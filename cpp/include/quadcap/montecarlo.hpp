@@ -6,25 +6,14 @@
 #pragma once
 
 #include "quadcap/controller.hpp"
+#include "quadcap/random.hpp"
 
 #include <cstdint>
 
 namespace quadcap {
 
-// SplitMix64 (Steele, Lea, Flood 2014) whose starting state is a hash of (seed, trial): a
-// counter-based stream per trial, cheap to create, identical on every platform.
-class TrialRandom {
-public:
-    TrialRandom(std::uint64_t seed, std::uint64_t trial);
-    std::uint64_t next();
-    double uniform();  // [0, 1), 53 random bits
-    double normal();   // standard normal, Marsaglia's polar method
-
-private:
-    std::uint64_t state_;
-    double spare_ = 0.0;
-    bool has_spare_ = false;
-};
+// A trial's random stream: keyed by (seed, trial index) only.
+using TrialRandom = Deviates<SplitMix64>;
 
 // The paper's initial error e0 = x0 - x_ref of a trial: norm uniform in [0, radius] and a
 // direction uniform on the unit sphere of R^8 (normalised Gaussian), in raw state units
