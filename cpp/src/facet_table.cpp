@@ -389,19 +389,6 @@ double FacetTable::clipped_margin(const Eigen::Ref<const Vector>& k) const {
     return value >= kZeroMargin ? value : 0.0;
 }
 
-Vector FacetTable::clipped_margins(const Eigen::Ref<const Matrix>& k) const {
-    if (k.cols() != rotors_)
-        throw std::invalid_argument("k: expected " + std::to_string(rotors_) +
-                                    " columns (one per rotor), got " + std::to_string(k.cols()));
-    Vector out(k.rows());
-    Vector row(rotors_);
-    for (Eigen::Index i = 0; i < k.rows(); ++i) {
-        row = k.row(i).transpose();
-        out(i) = clipped_margin(row);
-    }
-    return out;
-}
-
 double FacetTable::margin(const Eigen::Ref<const Vector>& k) const {
     check_health(k);
     const int m = rotors_;
@@ -427,12 +414,12 @@ double FacetTable::margin(const Eigen::Ref<const Vector>& k) const {
         min_abs_d = std::min(min_abs_d, std::abs(d));
         ++facets;
     }
-    if (facets == 0) return 0.0;
-    const double value = (min_d >= 0.0) ? min_d : -min_abs_d;
-    return std::abs(value) < kZeroMargin ? 0.0 : value;
+    return toolbox_margin(min_d, min_abs_d, facets);
 }
 
-Vector FacetTable::margins(const Eigen::Ref<const Matrix>& k) const {
+Vector FacetTable::per_row(const Eigen::Ref<const Matrix>& k,
+                           double (FacetTable::*evaluate)(const Eigen::Ref<const Vector>&)
+                               const) const {
     if (k.cols() != rotors_)
         throw std::invalid_argument("k: expected " + std::to_string(rotors_) +
                                     " columns (one per rotor), got " + std::to_string(k.cols()));
@@ -440,9 +427,17 @@ Vector FacetTable::margins(const Eigen::Ref<const Matrix>& k) const {
     Vector row(rotors_);
     for (Eigen::Index i = 0; i < k.rows(); ++i) {
         row = k.row(i).transpose();
-        out(i) = margin(row);
+        out(i) = (this->*evaluate)(row);
     }
     return out;
+}
+
+Vector FacetTable::margins(const Eigen::Ref<const Matrix>& k) const {
+    return per_row(k, &FacetTable::margin);
+}
+
+Vector FacetTable::clipped_margins(const Eigen::Ref<const Matrix>& k) const {
+    return per_row(k, &FacetTable::clipped_margin);
 }
 
 Matrix FacetTable::weights() const {

@@ -81,6 +81,9 @@ private:
     bool row_full_rank(std::size_t row, std::uint32_t zero_mask) const;
     void prune();
     void check_health(const Eigen::Ref<const Vector>& k) const;
+    // evaluate(k.row(i)) for every row of k.
+    Vector per_row(const Eigen::Ref<const Matrix>& k,
+                   double (FacetTable::*evaluate)(const Eigen::Ref<const Vector>&) const) const;
 
     int rotors_ = 0;
     std::int64_t rows_ = 0;

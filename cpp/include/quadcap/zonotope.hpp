@@ -40,6 +40,15 @@ constexpr double kRankTolerance = 1e-10;
 // Margins smaller than this in magnitude are reported as 0 (the published toolbox's threshold).
 constexpr double kZeroMargin = 1e-10;
 
+// The published toolbox's convention from the least d_S and the least |d_S| over `facets`
+// facets: min d_S inside, -min |d_S| outside, 0 near the boundary and 0 when the zonotope has no
+// interior (no subset of full rank).
+inline double toolbox_margin(double min_d, double min_abs_d, std::int64_t facets) {
+    if (facets == 0) return 0.0;
+    const double value = (min_d >= 0.0) ? min_d : -min_abs_d;
+    return std::abs(value) < kZeroMargin ? 0.0 : value;
+}
+
 // Binomial coefficient as a double (subset counts overflow 32 bits quickly).
 double binomial(int n, int k);
 
@@ -235,13 +244,7 @@ struct PlaneMarginAccumulator {
         min_abs_d = std::min(min_abs_d, other.min_abs_d);
         facets += other.facets;
     }
-    // The published toolbox's convention: min d_S inside, -min |d_S| outside, 0 near the
-    // boundary and 0 when the zonotope has no interior (no subset of full rank).
-    double toolbox_margin() const {
-        if (facets == 0) return 0.0;
-        const double value = (min_d >= 0.0) ? min_d : -min_abs_d;
-        return std::abs(value) < kZeroMargin ? 0.0 : value;
-    }
+    double toolbox_margin() const { return quadcap::toolbox_margin(min_d, min_abs_d, facets); }
 };
 
 // Margin of point p in the zonotope with centre c and generators (columns), toolbox convention.
