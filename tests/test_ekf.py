@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from quadcap import _core
 from reference_loop import Reference, derivative, jacobian
+from strategies import airframe_configs
 
 INERTIA = (0.0411, 0.0478, 0.0599)
 
@@ -165,29 +166,8 @@ def test_fault_vector_is_corrected_by_the_full_jacobian(paper):
     assert np.all(bias < 0.1 * np.abs(d_true[late]).mean(axis=0) + 0.02), bias
 
 
-@st.composite
-def airframes(draw):
-    m = draw(st.sampled_from([4, 6]))
-    jitter = draw(st.lists(st.floats(-10, 10), min_size=m, max_size=m))
-    return {
-        "name": "random",
-        "mass": draw(st.floats(1.0, 2.0)),
-        "gravity": 9.8,
-        "inertia": draw(st.lists(st.floats(0.02, 0.08), min_size=3, max_size=3)),
-        "rotor_defaults": {
-            "arm": draw(st.floats(0.2, 0.35)),
-            "k_mu": draw(st.floats(0.05, 1.0)),
-            "f_min": 0.0,
-            "f_max": draw(st.floats(5.0, 8.0)),
-        },
-        "rotors": [
-            {"angle": i * 360.0 / m + jitter[i], "spin": 1 if i % 2 == 0 else -1} for i in range(m)
-        ],
-    }
-
-
 @settings(max_examples=6, deadline=None)
-@given(airframes(), st.integers(0, 5), st.floats(0.5, 0.9), st.integers(0, 2**32))
+@given(airframe_configs(), st.integers(0, 5), st.floats(0.5, 0.9), st.integers(0, 2**32))
 def test_loop_matches_reference_on_random_airframes(paper_data, airframe, rotor, to, seed):
     import copy
 

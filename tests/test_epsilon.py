@@ -33,6 +33,7 @@ from quadcap.epsilon import (
     write_epsilon,
 )
 from quadcap.scenario import simulate
+from strategies import airframe_configs
 
 HAVE_DASK = importlib.util.find_spec("distributed") is not None
 RHO = 0.9994  # rho_T (T = 0.8 s, N = 8) of the paper quadrotor, to skip recomputing it
@@ -85,30 +86,9 @@ def test_trial_matches_the_numpy_reference(paper_cfg, controller):
         assert batch.success[i] == (not crashed and np.linalg.norm(e) <= 0.1 * RHO)
 
 
-@st.composite
-def random_airframes(draw):
-    m = draw(st.sampled_from([4, 6, 8]))
-    jitter = draw(st.lists(st.floats(-10, 10), min_size=m, max_size=m))
-    return {
-        "name": "random",
-        "mass": draw(st.floats(1.0, 2.0)),
-        "gravity": 9.8,
-        "inertia": draw(st.lists(st.floats(0.02, 0.08), min_size=3, max_size=3)),
-        "rotor_defaults": {
-            "arm": draw(st.floats(0.2, 0.35)),
-            "k_mu": draw(st.floats(0.05, 1.0)),
-            "f_min": 0.0,
-            "f_max": draw(st.floats(5.0, 8.0)),
-        },
-        "rotors": [
-            {"angle": i * 360.0 / m + jitter[i], "spin": 1 if i % 2 == 0 else -1} for i in range(m)
-        ],
-    }
-
-
 @settings(max_examples=8, deadline=None)
 @given(
-    random_airframes(),
+    airframe_configs((4, 6, 8)),
     st.sampled_from(["pd", "lqr"]),
     st.floats(0.05, 1.5),
     st.integers(0, 2**63 - 1),
@@ -171,20 +151,11 @@ def test_a_different_seed_gives_different_trials(paper_cfg):
     assert not np.array_equal(a.array("initial_error"), b.array("initial_error"))
 
 
-def test_dask_local_cluster_gives_the_local_numbers(paper_cfg):
-    distributed = pytest.importorskip("distributed")
+def test_dask_local_cluster_gives_the_local_numbers(paper_cfg, local_cluster):
     local = measure_epsilon(paper_cfg, 300, 99, controller="lqr", rho=RHO)
-    with distributed.LocalCluster(
-        n_workers=1,
-        threads_per_worker=2,
-        processes=False,
-        host="127.0.0.1",
-        protocol="tcp://",
-        dashboard_address=None,
-    ) as cluster:
-        remote = measure_epsilon(
-            paper_cfg, 300, 99, controller="lqr", rho=RHO, scheduler=cluster.scheduler_address
-        )
+    remote = measure_epsilon(
+        paper_cfg, 300, 99, controller="lqr", rho=RHO, scheduler=local_cluster.scheduler_address
+    )
     assert remote.summary["chunks"] > 1
     assert_same(arrays(local), arrays(remote))
     assert remote.summary["epsilon"] == local.summary["epsilon"]
@@ -437,21 +408,12 @@ def test_cli_unreachable_scheduler_fails_fast(write_yaml, paper_data, tmp_path, 
     assert not list(tmp_path.glob("*.h5*"))
 
 
-def test_fit_rho_on_a_dask_cluster_gives_the_local_fit(write_yaml, paper_data):
-    distributed = pytest.importorskip("distributed")
+def test_fit_rho_on_a_dask_cluster_gives_the_local_fit(write_yaml, paper_data, local_cluster):
     path = write_yaml({"airframe": paper_data["airframe"]})
     args = ["fit-rho", str(path), "--samples", "40", "--seed", "3", "--steps", "4", "--json"]
     local = CliRunner().invoke(main, args)
     assert local.exit_code == 0, local.output
-    with distributed.LocalCluster(
-        n_workers=1,
-        threads_per_worker=2,
-        processes=False,
-        host="127.0.0.1",
-        protocol="tcp://",
-        dashboard_address=None,
-    ) as cluster:
-        remote = CliRunner().invoke(main, [*args, "--scheduler", cluster.scheduler_address])
+    remote = CliRunner().invoke(main, [*args, "--scheduler", local_cluster.scheduler_address])
     assert remote.exit_code == 0, remote.output
     assert json.loads(remote.output)["fits"] == json.loads(local.output)["fits"]
     bad = CliRunner().invoke(main, [*args, "--scheduler", "tcp://127.0.0.1:1"])

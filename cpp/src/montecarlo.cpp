@@ -67,12 +67,7 @@ State initial_error(std::uint64_t seed, std::uint64_t trial, double radius) {
 int EpsilonSpec::steps() const { return static_cast<int>(std::llround(horizon / dt)); }
 
 void EpsilonSpec::validate() const {
-    const auto m = B_f.cols();
-    if (B_f.rows() != 4) throw std::invalid_argument("B_f: expected 4 rows [T, L, M, N]");
-    if (m < 4 || m > kLoopMaxRotors)
-        throw std::invalid_argument("B_f: expected 4 to 16 rotors (columns)");
-    if (f_min.size() != m || f_max.size() != m)
-        throw std::invalid_argument("f_min, f_max: expected one entry per rotor");
+    check_actuation(B_f, f_min, f_max);
     if (!(dt > 0.0)) throw std::invalid_argument("dt: must be > 0");
     if (!(horizon > 0.0)) throw std::invalid_argument("horizon: must be > 0");
     if (steps() < 1) throw std::invalid_argument("horizon: shorter than one step dt");

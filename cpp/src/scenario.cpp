@@ -170,12 +170,8 @@ MarginFunction recovery_table_margin(const Eigen::MatrixXd& a, const Eigen::Matr
 int ScenarioSpec::steps() const { return static_cast<int>(std::llround(duration / dt)); }
 
 void ScenarioSpec::validate() const {
+    check_actuation(B_f, f_min, f_max);
     const auto m = B_f.cols();
-    if (B_f.rows() != 4) throw std::invalid_argument("B_f: expected 4 rows [T, L, M, N]");
-    if (m < 4 || m > kLoopMaxRotors)
-        throw std::invalid_argument("B_f: expected 4 to 16 rotors (columns)");
-    if (f_min.size() != m || f_max.size() != m)
-        throw std::invalid_argument("f_min, f_max: expected one entry per rotor");
     if (static_cast<Eigen::Index>(faults.size()) != m)
         throw std::invalid_argument("faults: expected one schedule per rotor");
     for (const auto& s : faults)

@@ -63,6 +63,18 @@ inline Control hover_control(const RigidBody& body, ControllerType type, const P
                                        : pd_control(body, pd, ref, x);
 }
 
+// Checks the actuation the closed loops accept: B_f 4 x m with 4 <= m <= 16, and bounds with one
+// entry per rotor; throws std::invalid_argument naming the field.
+inline void check_actuation(const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
+                            const Eigen::VectorXd& f_max) {
+    const auto m = bf.cols();
+    if (bf.rows() != 4) throw std::invalid_argument("B_f: expected 4 rows [T, L, M, N]");
+    if (m < 4 || m > kLoopMaxRotors)
+        throw std::invalid_argument("B_f: expected 4 to 16 rotors (columns)");
+    if (f_min.size() != m || f_max.size() != m)
+        throw std::invalid_argument("f_min, f_max: expected one entry per rotor");
+}
+
 // Rotor thrust commands f_c = clip(B_f^+ u_c, f_min, f_max): the least-norm allocation, clipped.
 class Allocator {
 public:
