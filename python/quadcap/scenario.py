@@ -378,10 +378,12 @@ def health_schedules(s: Scenario, rotors: int) -> list[Fault]:
 @functools.lru_cache(maxsize=8)
 def _table_margin(key: tuple) -> Any:
     measure, b_f, f_min, f_max, g, a, b, horizon, intervals = key
-    arrays = [np.array(v) for v in (b_f, f_min, f_max, g)]
+    b_f, f_min, f_max, g = (np.array(v) for v in (b_f, f_min, f_max, g))
     if measure == "acai":
-        return _core.acai_table_margin(*arrays)
-    return _core.recovery_table_margin(np.array(a), np.array(b), *arrays, horizon, intervals)
+        return _core.acai_table_margin(b_f, f_min, f_max, g)
+    return _core.recovery_table_margin(
+        np.array(a), np.array(b), b_f, f_min, f_max, g, horizon, intervals
+    )
 
 
 def exact_margin(airframe: Airframe, s: Scenario) -> Any:
