@@ -269,19 +269,18 @@ def test_crash_is_a_result_and_the_file_is_complete(tmp_path, paper):
 # ---------------------------------------------------------------- command line
 
 
-def test_simulate_default_writes_in_the_working_directory():
+def test_simulate_default_writes_in_the_working_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the working directory is a fresh temporary one
     runner = CliRunner()
-    with runner.isolated_filesystem():  # the working directory is a fresh temporary one
-        result = runner.invoke(main, ["simulate"])
-        assert result.exit_code == 0, result.output
-        assert "seed 2014" in result.output and "P first reaches 0" in result.output
-        assert "lead time" in result.output and "wrote" in result.output
-        with h5py.File("paper.h5") as f:
-            assert f.attrs["seed"] == 2014
-        plot = runner.invoke(main, ["plot", "paper.h5", "-o", "fig.png"])
-        assert plot.exit_code == 0, plot.output
-        with open("fig.png", "rb") as fig:
-            assert fig.read(8) == b"\x89PNG\r\n\x1a\n"
+    result = runner.invoke(main, ["simulate"])
+    assert result.exit_code == 0, result.output
+    assert "seed 2014" in result.output and "P first reaches 0" in result.output
+    assert "lead time" in result.output and "wrote" in result.output
+    with h5py.File(tmp_path / "paper.h5") as f:
+        assert f.attrs["seed"] == 2014
+    plot = runner.invoke(main, ["plot", "paper.h5", "-o", "fig.png"])
+    assert plot.exit_code == 0, plot.output
+    assert (tmp_path / "fig.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_simulate_json_output_and_seed(tmp_path):
