@@ -16,7 +16,7 @@ using quadcap_bindings::Bounds;
 using quadcap_bindings::per_rotor;
 
 void bind_facet_table(py::module_& m) {
-    py::class_<FacetTable>(
+    py::class_<FacetTable, std::shared_ptr<FacetTable>>(
         m, "FacetTable",
         "Exact margins under rotor damage k in [0, 1]^m (SPEC 4.4; rotor i's column of B_f is\n"
         "scaled by k_i). margin(k) equals the direct recomputation (recovery_degree or acai with\n"
@@ -30,7 +30,7 @@ void bind_facet_table(py::module_& m) {
                std::int64_t max_rows) {
                 const Vector f_min = per_rotor(lo, bf.cols()), f_max = per_rotor(hi, bf.cols());
                 py::gil_scoped_release release;
-                return std::make_unique<FacetTable>(a, b, bf, f_min, f_max, g, t, steps, threads,
+                return std::make_shared<FacetTable>(a, b, bf, f_min, f_max, g, t, steps, threads,
                                                     max_rows);
             },
             py::arg("A"), py::arg("B"), py::arg("B_f"), py::arg("f_min"), py::arg("f_max"),
@@ -40,7 +40,7 @@ void bind_facet_table(py::module_& m) {
         .def_static(
             "acai",
             [](const Matrix& bf, const Bounds& lo, const Bounds& hi, const Vector& g) {
-                return std::make_unique<FacetTable>(bf, per_rotor(lo, bf.cols()),
+                return std::make_shared<FacetTable>(bf, per_rotor(lo, bf.cols()),
                                                     per_rotor(hi, bf.cols()), g);
             },
             py::arg("B_f"), py::arg("f_min"), py::arg("f_max"), py::arg("G"),

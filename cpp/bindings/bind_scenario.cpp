@@ -59,20 +59,10 @@ void bind_scenario(py::module_& m) {
     py::class_<MarginFunction>(m, "MarginFunction", "An exact margin rho(k) evaluated in C++.")
         .def("__call__", [](const MarginFunction& f, const Eigen::VectorXd& k) { return f(k); },
              py::arg("k"));
-    m.def("acai_margin", &acai_margin, py::arg("B_f"), py::arg("f_min"), py::arg("f_max"),
-          py::arg("G"));
-    m.def("acai_table_margin", &acai_table_margin, py::arg("B_f"), py::arg("f_min"),
-          py::arg("f_max"), py::arg("G"));
     m.def(
-        "recovery_table_margin",
-        [](const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const Eigen::MatrixXd& bf,
-           const Eigen::VectorXd& f_min, const Eigen::VectorXd& f_max, const Eigen::VectorXd& g,
-           double horizon, int steps) {
-            py::gil_scoped_release release;
-            return recovery_table_margin(a, b, bf, f_min, f_max, g, horizon, steps);
-        },
-        py::arg("A"), py::arg("B"), py::arg("B_f"), py::arg("f_min"), py::arg("f_max"),
-        py::arg("G"), py::arg("T"), py::arg("N"));
+        "facet_table_margin",
+        [](std::shared_ptr<FacetTable> table) { return facet_table_margin(std::move(table)); },
+        py::arg("table"), "The exact margin of a FacetTable as the loop's margin callable.");
 
     py::class_<ScenarioSpec>(m, "ScenarioSpec")
         .def(py::init<>())

@@ -1,6 +1,5 @@
 #include "quadcap/scenario.hpp"
 
-#include "quadcap/controllability.hpp"
 #include "quadcap/random.hpp"
 
 #include <algorithm>
@@ -141,30 +140,9 @@ void RhoFit::validate(int rotors) const {
         throw std::invalid_argument("fit: multilinear needs grid size ^ rotors node values");
 }
 
-MarginFunction acai_margin(const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
-                           const Eigen::VectorXd& f_max, const Eigen::VectorXd& g) {
-    check_attainable_set(bf, f_min, f_max, g);
-    return [bf, f_min, f_max, g](const Eigen::Ref<const Eigen::VectorXd>& k) {
-        return acai(bf * k.asDiagonal(), f_min, f_max, g);
-    };
-}
-
 MarginFunction facet_table_margin(std::shared_ptr<const FacetTable> table) {
     if (!table) throw std::invalid_argument("facet table: null");
     return [table](const Eigen::Ref<const Eigen::VectorXd>& k) { return table->margin(k); };
-}
-
-MarginFunction acai_table_margin(const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
-                                 const Eigen::VectorXd& f_max, const Eigen::VectorXd& g) {
-    return facet_table_margin(std::make_shared<const FacetTable>(bf, f_min, f_max, g));
-}
-
-MarginFunction recovery_table_margin(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b,
-                                     const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
-                                     const Eigen::VectorXd& f_max, const Eigen::VectorXd& g,
-                                     double horizon, int steps) {
-    return facet_table_margin(
-        std::make_shared<const FacetTable>(a, b, bf, f_min, f_max, g, horizon, steps));
 }
 
 int ScenarioSpec::steps() const { return static_cast<int>(std::llround(duration / dt)); }

@@ -7,7 +7,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FitFamily', 'HealthSchedule', 'HoverReference', 'MarginFunction', 'PdGains', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'acai_margin', 'acai_table_margin', 'binomial', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'recovery_degree', 'recovery_table_margin', 'recovery_zonotope', 'rk4_step', 'run_scenario', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
+__all__: list[str] = ['ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FitFamily', 'HealthSchedule', 'HoverReference', 'MarginFunction', 'PdGains', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'binomial', 'facet_table_margin', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'recovery_degree', 'recovery_zonotope', 'rk4_step', 'run_scenario', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
 class RigidBody:
     def __init__(self) -> None:
         ...
@@ -595,12 +595,12 @@ def acai(B_f: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "f
     ...
 def acai_batch(B_f: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], f_min: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], f_max: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], G: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], efficiencies: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
     ...
-def acai_margin(B_f: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], f_min: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], f_max: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], G: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> MarginFunction:
-    ...
-def acai_table_margin(B_f: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], f_min: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], f_max: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], G: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> MarginFunction:
-    ...
 def binomial(n: typing.SupportsInt | typing.SupportsIndex, k: typing.SupportsInt | typing.SupportsIndex) -> float:
     ...
+def facet_table_margin(table: FacetTable) -> MarginFunction:
+    """
+    The exact margin of a FacetTable as the loop's margin callable.
+    """
 def initial_error(seed: typing.SupportsInt | typing.SupportsIndex, trial: typing.SupportsInt | typing.SupportsIndex, radius: typing.SupportsFloat | typing.SupportsIndex) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"]:
     ...
 def kalman_rank(A: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], B: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> int:
@@ -613,8 +613,6 @@ def recovery_degree(A: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "
     """
     rho_T, toolbox-convention margin of the origin in the N-step recoverable set.
     """
-def recovery_table_margin(A: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], B: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], B_f: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], f_min: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], f_max: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], G: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], T: typing.SupportsFloat | typing.SupportsIndex, N: typing.SupportsInt | typing.SupportsIndex) -> MarginFunction:
-    ...
 def recovery_zonotope(A: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], B: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], B_f: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], f_min: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], f_max: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], G: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], T: typing.SupportsFloat | typing.SupportsIndex, N: typing.SupportsInt | typing.SupportsIndex) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]]:
     """
     (generators n x N*m, centre n) of the N-step recoverable set; rotor i's generators are columns i*N .. i*N+N-1.

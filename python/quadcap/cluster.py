@@ -8,11 +8,11 @@ dask.distributed cluster. Both compute functions of their inputs only (trial str
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import numpy as np
 
+from quadcap import recovery
 from quadcap.airframe import Airframe
 from quadcap.config import ConfigError
 
@@ -57,20 +57,12 @@ def cluster_threads(client: Any) -> int:
     return max(1, sum(w.get("nthreads", 1) for w in workers))
 
 
-@functools.lru_cache(maxsize=4)
-def _facet_table(airframe: Airframe, measure: str, horizon: float, steps: int) -> Any:
-    from quadcap import recovery
-
-    if measure == "acai":
-        return recovery.acai_table(airframe)
-    return recovery.recovery_table(airframe, horizon, steps, allow_large=True)
-
-
 def table_margins(
     airframe: Airframe, measure: str, horizon: float, steps: int, k: np.ndarray
 ) -> np.ndarray:
     """Exact margins of rows k on a worker (its facet table is built once per process)."""
-    return np.asarray(_facet_table(airframe, measure, horizon, steps).margins(k), dtype=float)
+    table = recovery.facet_table(airframe, measure, horizon, steps)
+    return np.asarray(table.margins(k), dtype=float)
 
 
 class ClusterMargins:

@@ -12,6 +12,7 @@ function of rotor health k in [0, 1]^m; `table.margin(k)` then equals the direct
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -155,3 +156,12 @@ def recovery_table(
 def acai_table(airframe: Airframe) -> Any:
     """FacetTable of ACAI(k) for the airframe."""
     return FacetTable.acai(airframe.B_f, airframe.f_min, airframe.f_max, airframe.hover_point)
+
+
+@functools.lru_cache(maxsize=8)
+def facet_table(airframe: Airframe, measure: str, horizon: float, steps: int) -> Any:
+    """The airframe's facet table for `measure` ("acai" or "recovery", with T and N), built once
+    per process: the simulation's exact margin and the cluster workers share it."""
+    if measure == "acai":
+        return acai_table(airframe)
+    return recovery_table(airframe, horizon, steps, allow_large=True)

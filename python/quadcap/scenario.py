@@ -6,7 +6,6 @@ Data flow: YAML -> `Scenario` (validated here) -> `_core.ScenarioSpec` -> the C+
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 import secrets
@@ -16,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from quadcap import _core
+from quadcap import _core, recovery
 from quadcap.airframe import STATES, Airframe
 from quadcap.config import ConfigError, Section, check_number
 from quadcap.controller import CONTROLLERS, LqrWeights, lqr_gain, parse_lqr, weights_or_default
@@ -375,37 +374,11 @@ def health_schedules(s: Scenario, rotors: int) -> list[Fault]:
     return [by_rotor.get(i, Fault(i, (0.0,), (1.0,))) for i in range(1, rotors + 1)]
 
 
-@functools.lru_cache(maxsize=8)
-def _table_margin(key: tuple) -> Any:
-    measure, b_f, f_min, f_max, g, a, b, horizon, intervals = key
-    b_f, f_min, f_max, g = (np.array(v) for v in (b_f, f_min, f_max, g))
-    if measure == "acai":
-        return _core.acai_table_margin(b_f, f_min, f_max, g)
-    return _core.recovery_table_margin(
-        np.array(a), np.array(b), b_f, f_min, f_max, g, horizon, intervals
-    )
-
-
 def exact_margin(airframe: Airframe, s: Scenario) -> Any:
     """The exact rho(k) of the configured measure: a facet table (SPEC 4.4) as a C++ callable,
     built once per airframe and measure in a process."""
-    a, b = airframe.hover_linearisation()
-
-    def frozen(x: np.ndarray) -> tuple:
-        return tuple(map(tuple, x)) if x.ndim == 2 else tuple(x)
-
-    key = (
-        s.measure,
-        frozen(airframe.B_f),
-        frozen(airframe.f_min),
-        frozen(airframe.f_max),
-        frozen(airframe.hover_point),
-        frozen(a),
-        frozen(b),
-        s.horizon,
-        s.intervals,
-    )
-    return _table_margin(key)
+    table = recovery.facet_table(airframe, s.measure, s.horizon, s.intervals)
+    return _core.facet_table_margin(table)
 
 
 def build_spec(airframe: Airframe, s: Scenario) -> Any:

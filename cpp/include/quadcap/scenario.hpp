@@ -79,19 +79,6 @@ using MarginFunction = std::function<double(const Eigen::Ref<const Eigen::Vector
 
 // The margin from a precomputed facet table (SPEC 4.4): exact for every k, no allocation.
 MarginFunction facet_table_margin(std::shared_ptr<const FacetTable> table);
-// Tables built here: ACAI of G in {B_f diag(k) f}, and rho_T of x' = A x + B (B_f diag(k) f - G)
-// on N zero-order-hold steps of T / N.
-MarginFunction acai_table_margin(const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
-                                 const Eigen::VectorXd& f_max, const Eigen::VectorXd& g);
-MarginFunction recovery_table_margin(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b,
-                                     const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
-                                     const Eigen::VectorXd& f_max, const Eigen::VectorXd& g,
-                                     double horizon, int steps);
-
-// ACAI with rotor i's column scaled by k_i, by facet enumeration on every call (exact, allocates,
-// slow): the direct recomputation the tables are checked against.
-MarginFunction acai_margin(const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
-                           const Eigen::VectorXd& f_max, const Eigen::VectorXd& g);
 
 struct ScenarioSpec {
     RigidBody body;
