@@ -95,7 +95,7 @@ def loop_margin() -> None:
     for name in SCENARIOS:
         cfg = load_config(packaged_config(name))
         spec = build_spec(plan(cfg))
-        runs = [_core.run_scenario(spec, 1, profile=True) for _ in range(3)]
+        runs = [_core.ScenarioRun(spec, 1, profile=True).advance(spec.steps) for _ in range(3)]
         run = min(runs, key=lambda r: r.profile.margin)
         k_hat = np.asarray(run.k_hat)
         table = spec.margin

@@ -87,12 +87,15 @@ def main() -> None:
     spec = build_spec(p)
     steps = spec.steps
 
+    def whole(profile=False):
+        return _core.ScenarioRun(spec, 1, profile=profile).advance(steps)
+
     # C++: the whole scenario, GIL released, exact margin included.
-    cpp = best_of(lambda: _core.run_scenario(spec, 1), args.repeats)[0]
-    result = _core.run_scenario(spec, 1)
+    cpp = best_of(whole, args.repeats)[0]
+    result = whole()
     cpp_step = cpp / steps
     profile = min(
-        (_core.run_scenario(spec, 1, profile=True).profile for _ in range(args.repeats)),
+        (whole(profile=True).profile for _ in range(args.repeats)),
         key=lambda p: p.dynamics + p.ekf + p.rotor_health + p.capability + p.margin,
     )
 

@@ -4,6 +4,8 @@ A 60 s scenario (the paper quadrotor, hovering from a level start so that it doe
 60,000 steps): the simulation time, then the time to write its results file as quadcap does (no
 filter) and, for the choice of that default, the same datasets with h5py's lzf and gzip filters.
 Ratios are against the simulation time of the same run (target, issue 10: write <= 0.1 s).
+Last, the same run streaming to its file as `quadcap simulate` does (issue 11), against
+simulating in memory and then writing.
 """
 
 from __future__ import annotations
@@ -40,6 +42,13 @@ def main() -> None:
         t = time.perf_counter() - start
         size = os.path.getsize(out) / 1e6
         print(f"write (quadcap, no filter):  {t:.3f} s = {t / sim:.3f} x simulate, {size:.1f} MB")
+        start = time.perf_counter()
+        simulate(p, seed=1, output=Path(folder) / "streamed.h5")
+        streamed = time.perf_counter() - start
+        print(
+            f"simulate streaming to the file: {streamed:.3f} s = "
+            f"{streamed / (sim + t):.2f} x simulate, then write"
+        )
         for name in ("lzf", "gzip"):
             path = Path(folder) / f"{name}.h5"
             start = time.perf_counter()

@@ -1,4 +1,4 @@
-"""NumPy reference of the 1 kHz assessment loop (the C++ `run_scenario`), written from
+"""NumPy reference of the 1 kHz assessment loop (the C++ `ScenarioRun`), written from
 docs/method.md §3, 5
 and 7 and kept slow and plain on purpose. Tests feed it the noise the C++ loop drew."""
 

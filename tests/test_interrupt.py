@@ -91,3 +91,26 @@ def test_a_write_is_either_reported_or_undone(tmp_path):
             assert left == [], left
             outcomes.add("interrupted")
     assert "interrupted" in outcomes  # the sweep did reach into the run
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_during_start_up_is_an_interruption_too(sig, tmp_path):
+    """Signals at a sweep of moments through the start-up (the imports of the command line,
+    then of the run): each run ends in "interrupted" and exit 130, or, when the signal came
+    while the interpreter itself was still starting (before quadcap.__main__ runs), by the
+    signal; never in a traceback through quadcap's command line, and never with a file left."""
+    codes = []
+    for i, delay in enumerate((0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2, 0.3)):
+        folder = tmp_path / f"run{i}"
+        folder.mkdir()
+        proc = start(["simulate", "paper", "-o", "out.h5", "--quiet"], folder)
+        time.sleep(delay)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=30)
+        codes.append(proc.returncode)
+        if proc.returncode == 130:
+            assert err.strip() == "quadcap: interrupted", err
+        else:  # the interpreter's own start-up, before quadcap.__main__ ran
+            assert "interrupted" not in err and "quadcap/__main__.py" not in err, err
+        assert files(folder) == []
+    assert codes.count(130) >= 5, codes  # most of the sweep lands in quadcap's start-up

@@ -9,6 +9,7 @@ module stays well under a minute; each test then checks its own case's outcome.
 
 from __future__ import annotations
 
+import asyncio
 import copy
 import http.server
 import os
@@ -122,7 +123,8 @@ LAUGHS = "".join(
     f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9)}]\n" if i else "l0: &l0 [lol]\n" for i in range(9)
 )
 BILLION_LAUGHS = LAUGHS + "airframe: {preset: paper, mass: *l8}\n"
-SILENT, HTTP = "{silent}", "{http}"  # replaced by the addresses of the servers below
+# Replaced by the addresses of the servers below.
+SILENT, HTTP, STALLED = "{silent}", "{http}", "{stalled}"
 ROOT = os.geteuid() == 0
 
 
@@ -447,6 +449,14 @@ def cases() -> list[Case]:
     add(Case("eps-scheduler-http", (*eps, "--scheduler", HTTP), "--scheduler", bound=DASK_BOUND))
     add(
         Case(
+            "eps-scheduler-stalled",
+            (*eps, "--scheduler", STALLED),
+            "--scheduler",
+            bound=DASK_BOUND,
+        )
+    )
+    add(
+        Case(
             "eps-scheduler-garbage",
             (*eps, "--scheduler", "not an address"),
             "--scheduler",
@@ -561,6 +571,23 @@ def _serve_silently(sock: socket.socket, held: list[socket.socket]) -> None:
         held.append(conn)  # accept, then say nothing
 
 
+def _serve_stalled(ready: threading.Event, address: list[str]) -> None:
+    """A Dask comm that completes the handshake, then never answers (a stalled scheduler)."""
+    from distributed.comm import listen
+
+    async def handler(comm) -> None:
+        await asyncio.sleep(3600)
+
+    async def serve() -> None:
+        listener = listen("tcp://127.0.0.1:0", handler)
+        await listener.start()
+        address.append(listener.contact_address)
+        ready.set()
+        await asyncio.sleep(3600)
+
+    asyncio.run(serve())
+
+
 @pytest.fixture(scope="module")
 def servers():
     silent = socket.socket()
@@ -570,9 +597,13 @@ def servers():
     threading.Thread(target=_serve_silently, args=(silent, held), daemon=True).start()
     web = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
     threading.Thread(target=web.serve_forever, daemon=True).start()
+    ready, stalled = threading.Event(), []
+    threading.Thread(target=_serve_stalled, args=(ready, stalled), daemon=True).start()
+    assert ready.wait(30)
     yield {
         SILENT: f"tcp://127.0.0.1:{silent.getsockname()[1]}",
         HTTP: f"tcp://127.0.0.1:{web.server_address[1]}",
+        STALLED: stalled[0],
     }
     web.shutdown()
     silent.close()

@@ -1,5 +1,6 @@
-// Registration only: the scenario spec, the 1 kHz assessment loop and its parts (logic in
-// dynamics.hpp, controller.hpp, ekf.hpp, scenario.hpp).
+// Registration only: the scenario spec, the 1 kHz assessment loop (a run that advances a stretch
+// of steps at a time) and its parts (logic in dynamics.hpp, controller.hpp, ekf.hpp,
+// scenario.hpp).
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -100,14 +101,18 @@ void bind_scenario(py::module_& m) {
         .def_readonly("margin_calls", &ScenarioResult::margin_calls)
         .def_readonly("margin_refills", &ScenarioResult::margin_refills);
 
-    m.def(
-        "run_scenario",
-        [](const ScenarioSpec& spec, std::uint64_t seed, std::optional<Series> process_noise,
-           std::optional<Series> measurement_noise, bool profile) {
-            py::gil_scoped_release release;
-            return run_scenario(spec, seed, process_noise ? &*process_noise : nullptr,
-                                measurement_noise ? &*measurement_noise : nullptr, profile);
-        },
-        py::arg("spec"), py::arg("seed"), py::arg("process_noise") = py::none(),
-        py::arg("measurement_noise") = py::none(), py::arg("profile") = false);
+    py::class_<ScenarioRun>(m, "ScenarioRun")
+        .def(py::init([](ScenarioSpec spec, std::uint64_t seed, std::optional<Series> process_noise,
+                         std::optional<Series> measurement_noise, bool profile) {
+                 return std::make_unique<ScenarioRun>(
+                     std::move(spec), seed, process_noise ? &*process_noise : nullptr,
+                     measurement_noise ? &*measurement_noise : nullptr, profile);
+             }),
+             py::arg("spec"), py::arg("seed"), py::arg("process_noise") = py::none(),
+             py::arg("measurement_noise") = py::none(), py::arg("profile") = false)
+        .def("advance", &ScenarioRun::advance, py::arg("steps"),
+             py::call_guard<py::gil_scoped_release>())
+        .def_property_readonly("done", &ScenarioRun::done)
+        .def_property_readonly("steps_done", &ScenarioRun::steps_done)
+        .def_property_readonly("steps", &ScenarioRun::steps);
 }

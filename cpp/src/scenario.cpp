@@ -1,21 +1,17 @@
 #include "quadcap/scenario.hpp"
 
 #include "quadcap/cancel.hpp"
-#include "quadcap/random.hpp"
 
 #include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
 #include <limits>
-#include <random>
 #include <stdexcept>
 
 namespace quadcap {
 
 namespace {
-
-using Clock = std::chrono::steady_clock;
 
 double elapsed_ns(Clock::time_point& since) {
     const auto now = Clock::now();
@@ -183,7 +179,7 @@ void FaultAssessment::assess_capability(const State& x_ref) {
     capability_ = radius > 0.0 ? std::max(1.0 - error.norm() / radius, 0.0) : 0.0;
 }
 
-int ScenarioSpec::steps() const { return static_cast<int>(std::llround(duration / dt)); }
+std::int64_t ScenarioSpec::steps() const { return std::llround(duration / dt); }
 
 void ScenarioSpec::validate() const {
     check_actuation(B_f, f_min, f_max);
@@ -205,40 +201,73 @@ void ScenarioSpec::validate() const {
         throw std::invalid_argument("margin: P from the exact margin needs a facet table");
 }
 
-ScenarioResult run_scenario(const ScenarioSpec& spec, std::uint64_t seed,
-                            const Series* process_noise, const Series* measurement_noise,
-                            bool profile) {
-    spec.validate();
-    const int n = spec.steps();
-    const int m = spec.rotors();
-    const double dt = spec.dt;
-    constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-    ScenarioResult out;
+ScenarioRun::ScenarioRun(ScenarioSpec spec, std::uint64_t seed, const Series* process_noise,
+                         const Series* measurement_noise, bool profile)
+    : spec_((spec.validate(), std::move(spec))),
+      bf_(spec_.B_f),
+      allocator_(bf_, spec_.f_min, spec_.f_max),
+      assessment_(spec_.body, bf_, spec_.f_max, spec_.ekf, spec_.dt, spec_.guard_fraction,
+                  spec_.tie_break, spec_.fit, spec_.margin, spec_.epsilon,
+                  spec_.capability_from_exact),
+      truth_(spec_.margin ? std::make_unique<CertifiedMargin>(spec_.margin) : nullptr),
+      noise_(std::mt19937_64(seed)),
+      q_sd_((spec_.process_density * spec_.dt).cwiseSqrt()),
+      r_sd_(spec_.measurement_variance.cwiseSqrt()),
+      x_(spec_.initial_state),
+      k_cached_(RotorVector::Constant(spec_.rotors(), std::numeric_limits<double>::quiet_NaN())),
+      steps_(spec_.steps()),
+      profile_(profile) {
     if ((process_noise == nullptr) != (measurement_noise == nullptr))
         throw std::invalid_argument("noise: give both process and measurement noise, or neither");
     if (process_noise != nullptr) {
-        if (process_noise->rows() != n || process_noise->cols() != 4)
-            throw std::invalid_argument("process_noise: expected " + std::to_string(n) +
+        if (process_noise->rows() != steps_ || process_noise->cols() != 4)
+            throw std::invalid_argument("process_noise: expected " + std::to_string(steps_) +
                                         " x 4 (steps x [p, q, r, v_h])");
-        if (measurement_noise->rows() != n || measurement_noise->cols() != 8)
-            throw std::invalid_argument("measurement_noise: expected " + std::to_string(n) +
+        if (measurement_noise->rows() != steps_ || measurement_noise->cols() != 8)
+            throw std::invalid_argument("measurement_noise: expected " + std::to_string(steps_) +
                                         " x 8 (steps x states)");
-        out.process_noise = *process_noise;
-        out.measurement_noise = *measurement_noise;
-    } else {
-        out.process_noise.resize(n, 4);
-        out.measurement_noise.resize(n, 8);
-        Deviates<std::mt19937_64> noise{std::mt19937_64(seed)};
-        const Eigen::Vector4d q_sd = (spec.process_density * dt).cwiseSqrt();
-        const Measurement r_sd = spec.measurement_variance.cwiseSqrt();
-        for (int i = 0; i < n; ++i) {
-            if ((i & 4095) == 0) cancel::check();
-            for (int j = 0; j < 4; ++j) out.process_noise(i, j) = q_sd(j) * noise.normal();
-            for (int j = 0; j < 8; ++j) out.measurement_noise(i, j) = r_sd(j) * noise.normal();
-        }
+        noise_given_ = true;
+        process_noise_ = *process_noise;
+        measurement_noise_ = *measurement_noise;
     }
+    assessment_.reset(spec_.initial_state);
+    x_ref_(2) = spec_.reference.psi;
+    x_ref_(3) = spec_.reference.h;
+    auto clock = Clock::now();
+    assess(clock);
+}
 
+void ScenarioRun::assess(Clock::time_point& clock) {
+    assessment_.assess_margin();
+    if (profile_) {
+        const double ns = elapsed_ns(clock);
+        sums_.margin += ns;
+        sums_.margin_worst = std::max(sums_.margin_worst, ns);
+    }
+    assessment_.assess_capability(x_ref_);
+    if (profile_) sums_.capability += elapsed_ns(clock);
+}
+
+void ScenarioRun::stop(ScenarioResult& out, std::int64_t rows, double t, const char* reason) {
+    crash_time_ = t;
+    crash_reason_ = reason;
+    done_ = true;
+    out.time.conservativeResize(rows);
+    for (Series* s : {&out.x, &out.k, &out.x_hat, &out.d_hat, &out.k_hat, &out.f_c,
+                      &out.process_noise, &out.measurement_noise})
+        s->conservativeResize(rows, Eigen::NoChange);
+    for (Eigen::VectorXd* v : {&out.capability, &out.rho_fit, &out.rho_exact, &out.rho_true})
+        v->conservativeResize(rows);
+}
+
+ScenarioResult ScenarioRun::advance(std::int64_t steps) {
+    if (steps < 0) throw std::invalid_argument("steps: must be >= 0");
+    const std::int64_t first = next_;
+    const std::int64_t n = done_ ? 0 : std::min(steps, steps_ - first);
+    const int m = spec_.rotors();
+    const double dt = spec_.dt;
+
+    ScenarioResult out;
     out.time.resize(n);
     out.x.resize(n, 8);
     out.k.resize(n, m);
@@ -250,123 +279,97 @@ ScenarioResult run_scenario(const ScenarioSpec& spec, std::uint64_t seed,
     out.rho_fit.resize(n);
     out.rho_exact.resize(n);
     out.rho_true.resize(n);
+    out.process_noise.resize(n, 4);
+    out.measurement_noise.resize(n, 8);
 
-    const Effectiveness bf = spec.B_f;
-    const RotorVector f_min = spec.f_min, f_max = spec.f_max;
-    const Allocator allocator(bf, f_min, f_max);
-    FaultAssessment assessment(spec.body, bf, f_max, spec.ekf, dt, spec.guard_fraction,
-                               spec.tie_break, spec.fit, spec.margin, spec.epsilon,
-                               spec.capability_from_exact);
-    assessment.reset(spec.initial_state);
-    State x_ref = State::Zero();
-    x_ref(2) = spec.reference.psi;
-    x_ref(3) = spec.reference.h;
-
-    // The true k's exact margin, for the record, from an evaluator of its own.
-    std::unique_ptr<CertifiedMargin> truth;
-    if (spec.margin) truth = std::make_unique<CertifiedMargin>(spec.margin);
-    auto assess = [&](Clock::time_point& clock) {
-        assessment.assess_margin();
-        if (profile) {
-            const double ns = elapsed_ns(clock);
-            out.profile.margin += ns;
-            out.profile.margin_worst = std::max(out.profile.margin_worst, ns);
+    RotorVector k_true(m), f_c(m);
+    Clock::time_point clock;
+    std::int64_t reported = first;
+    for (std::int64_t r = 0; r < n; ++r) {
+        const std::int64_t i = first + r;
+        if ((r & 1023) == 0) {  // about every millisecond
+            cancel::check(i - reported);
+            reported = i;
         }
-        assessment.assess_capability(x_ref);
-        if (profile) out.profile.capability += elapsed_ns(clock);
-    };
-
-    State x = spec.initial_state;
-    RotorVector k_true(m), k_cached = RotorVector::Constant(m, kNaN), f_c(m);
-    double rho_true = kNaN;
-    auto clock = Clock::now();
-    assess(clock);
-
-    int rows = n;
-    for (int i = 0; i < n; ++i) {
-        if ((i & 1023) == 0) cancel::check(i == 0 ? 0 : 1024);  // about every millisecond
-        const double t = i * dt;
-        if (profile) clock = Clock::now();
-        for (int j = 0; j < m; ++j) k_true(j) = spec.faults[j].at(t);
+        const double t = static_cast<double>(i) * dt;
+        if (profile_) clock = Clock::now();
+        for (int j = 0; j < m; ++j) k_true(j) = spec_.faults[j].at(t);
         // The controller sees the estimate; the EKF is told the clipped command B_f f_c.
-        allocator.allocate(hover_control(spec.body, spec.controller, spec.gains, spec.lqr_gain,
-                                         spec.reference, assessment.estimate().head<8>()),
-                           f_c);
-        const Control u = bf * k_true.cwiseProduct(f_c);  // delivered: rotor i gives k_i f_c,i
-        if (profile) out.profile.dynamics += elapsed_ns(clock);
-        if (truth && k_true != k_cached) {
-            rho_true = (*truth)(k_true);
-            k_cached = k_true;
+        allocator_.allocate(hover_control(spec_.body, spec_.controller, spec_.gains,
+                                          spec_.lqr_gain, spec_.reference,
+                                          assessment_.estimate().head<8>()),
+                            f_c);
+        const Control u = bf_ * k_true.cwiseProduct(f_c);  // delivered: rotor i gives k_i f_c,i
+        if (profile_) sums_.dynamics += elapsed_ns(clock);
+        if (truth_ && k_true != k_cached_) {
+            rho_true_ = (*truth_)(k_true);
+            k_cached_ = k_true;
         }
-        if (profile) out.profile.truth_margin += elapsed_ns(clock);
+        if (profile_) sums_.truth_margin += elapsed_ns(clock);
 
-        out.time(i) = t;
-        out.x.row(i) = x.transpose();
-        out.k.row(i) = k_true.transpose();
-        out.x_hat.row(i) = assessment.estimate().head<8>().transpose();
-        out.d_hat.row(i) = assessment.estimate().tail<4>().transpose();
-        out.k_hat.row(i) = assessment.rotor_health().transpose();
-        out.f_c.row(i) = f_c.transpose();
-        out.capability(i) = assessment.capability();
-        out.rho_fit(i) = assessment.rho_fit();
-        out.rho_exact(i) = assessment.rho_exact();
-        out.rho_true(i) = rho_true;
-        if (profile) clock = Clock::now();
+        if (noise_given_) {
+            out.process_noise.row(r) = process_noise_.row(i);
+            out.measurement_noise.row(r) = measurement_noise_.row(i);
+        } else {  // per step, in the order process then measurement
+            for (int j = 0; j < 4; ++j) out.process_noise(r, j) = q_sd_(j) * noise_.normal();
+            for (int j = 0; j < 8; ++j) out.measurement_noise(r, j) = r_sd_(j) * noise_.normal();
+        }
+        out.time(r) = t;
+        out.x.row(r) = x_.transpose();
+        out.k.row(r) = k_true.transpose();
+        out.x_hat.row(r) = assessment_.estimate().head<8>().transpose();
+        out.d_hat.row(r) = assessment_.estimate().tail<4>().transpose();
+        out.k_hat.row(r) = assessment_.rotor_health().transpose();
+        out.f_c.row(r) = f_c.transpose();
+        out.capability(r) = assessment_.capability();
+        out.rho_fit(r) = assessment_.rho_fit();
+        out.rho_exact(r) = assessment_.rho_exact();
+        out.rho_true(r) = rho_true_;
+        if (profile_) clock = Clock::now();
 
-        x = rk4_step(spec.body, x, u, dt);
-        x.tail<4>() += out.process_noise.row(i).transpose();
-        const double t_next = (i + 1) * dt;
+        next_ = i + 1;
+        x_ = rk4_step(spec_.body, x_, u, dt);
+        x_.tail<4>() += out.process_noise.row(r).transpose();
+        const double t_next = static_cast<double>(i + 1) * dt;
         const char* crash = nullptr;
-        if (!x.allFinite())
+        if (!x_.allFinite())
             crash = "non-finite state";
-        else if (std::abs(x(0)) > spec.attitude_limit || std::abs(x(1)) > spec.attitude_limit)
+        else if (std::abs(x_(0)) > spec_.attitude_limit || std::abs(x_(1)) > spec_.attitude_limit)
             crash = "attitude beyond limit";
-        else if (x(3) < spec.ground)
+        else if (x_(3) < spec_.ground)
             crash = "ground";
         if (crash != nullptr) {
-            out.crash_time = t_next;
-            out.crash_reason = crash;
-            rows = i + 1;
+            stop(out, r + 1, t_next, crash);
             break;
         }
-        const Measurement y = x + out.measurement_noise.row(i).transpose();
-        if (profile) out.profile.dynamics += elapsed_ns(clock);
+        const Measurement y = x_ + out.measurement_noise.row(r).transpose();
+        if (profile_) sums_.dynamics += elapsed_ns(clock);
 
-        const bool finite = assessment.filter(f_c, y);
-        if (profile) out.profile.ekf += elapsed_ns(clock);
+        const bool finite = assessment_.filter(f_c, y);
+        if (profile_) sums_.ekf += elapsed_ns(clock);
         if (!finite) {
-            out.crash_time = t_next;
-            out.crash_reason = "non-finite estimate";
-            rows = i + 1;
+            stop(out, r + 1, t_next, "non-finite estimate");
             break;
         }
-        assessment.estimate_health(f_c);
-        if (profile) out.profile.rotor_health += elapsed_ns(clock);
+        assessment_.estimate_health(f_c);
+        if (profile_) sums_.rotor_health += elapsed_ns(clock);
         assess(clock);
     }
+    cancel::advance(next_ - reported);
+    if (next_ == steps_) done_ = true;
 
-    if (rows < n) {
-        out.time.conservativeResize(rows);
-        out.x.conservativeResize(rows, Eigen::NoChange);
-        out.k.conservativeResize(rows, Eigen::NoChange);
-        out.x_hat.conservativeResize(rows, Eigen::NoChange);
-        out.d_hat.conservativeResize(rows, Eigen::NoChange);
-        out.k_hat.conservativeResize(rows, Eigen::NoChange);
-        out.f_c.conservativeResize(rows, Eigen::NoChange);
-        out.capability.conservativeResize(rows);
-        out.rho_fit.conservativeResize(rows);
-        out.rho_exact.conservativeResize(rows);
-        out.rho_true.conservativeResize(rows);
-    }
-    if (const CertifiedMargin* exact = assessment.margin()) {
+    out.crash_time = crash_time_;
+    out.crash_reason = crash_reason_;
+    if (const CertifiedMargin* exact = assessment_.margin()) {
         out.margin_calls = exact->calls();
         out.margin_refills = exact->refills();
     }
-    if (profile) {
+    if (profile_ && next_ > 0) {
+        out.profile = sums_;
         auto& p = out.profile;
         for (double* v : {&p.dynamics, &p.ekf, &p.rotor_health, &p.capability, &p.margin,
                           &p.truth_margin})
-            *v /= rows;
+            *v /= static_cast<double>(next_);
     }
     return out;
 }

@@ -1,5 +1,30 @@
-"""`python -m quadcap`: the command line."""
+"""The `quadcap` command and `python -m quadcap`.
 
-from quadcap.cli import main
+Ctrl-C and SIGTERM are taken over before the command line's imports (click, NumPy: about a
+tenth of a second), so that a signal then also ends in "interrupted" and exit code 130 rather
+than a traceback or death by signal. Only the interpreter's own start-up, before this module
+runs, keeps the default handling.
+"""
 
-main()
+import sys
+
+from quadcap import interrupt
+
+
+def run() -> None:
+    interrupt.install()
+    try:
+        from quadcap.cli import main
+
+        main()
+    except KeyboardInterrupt:  # during the import: the command line reports the rest itself
+        print("quadcap: interrupted", file=sys.stderr)
+        interrupt.leave()
+    except SystemExit as exc:
+        if exc.code == interrupt.EXIT_CODE:
+            interrupt.leave()
+        raise
+
+
+if __name__ == "__main__":
+    run()

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['CertifiedMargin', 'ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FitFamily', 'HealthSchedule', 'HoverReference', 'PdGains', 'ReplayResult', 'ReplaySpec', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'binomial', 'box_qp', 'cancel', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'progress', 'recovery_degree', 'recovery_zonotope', 'reset_cancel', 'rk4_step', 'run_replay', 'run_scenario', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
+__all__: list[str] = ['CertifiedMargin', 'ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FitFamily', 'HealthSchedule', 'HoverReference', 'PdGains', 'ReplayResult', 'ReplaySpec', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioRun', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'binomial', 'box_qp', 'cancel', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'progress', 'recovery_degree', 'recovery_zonotope', 'reset_cancel', 'rk4_step', 'run_replay', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
 class FacetTable:
     """
     Exact margins under rotor damage k in [0, 1]^m (docs/method.md §4.4; rotor i's column
@@ -523,6 +523,20 @@ class ScenarioResult:
     @property
     def x_hat(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         ...
+class ScenarioRun:
+    def __init__(self, spec: ScenarioSpec, seed: typing.SupportsInt | typing.SupportsIndex, process_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None = None, measurement_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None = None, profile: bool = False) -> None:
+        ...
+    def advance(self, steps: typing.SupportsInt | typing.SupportsIndex) -> ScenarioResult:
+        ...
+    @property
+    def done(self) -> bool:
+        ...
+    @property
+    def steps(self) -> int:
+        ...
+    @property
+    def steps_done(self) -> int:
+        ...
 class EpsilonSpec:
     body: RigidBody
     controller: ControllerType
@@ -741,8 +755,6 @@ def run_replay(spec: ReplaySpec, measured: typing.Annotated[numpy.typing.NDArray
     """
     The assessment driven by measured states (N x 8) and thrust commands (N x m, N).
     """
-def run_scenario(spec: ScenarioSpec, seed: typing.SupportsInt | typing.SupportsIndex, process_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None = None, measurement_noise: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None = None, profile: bool = False) -> ScenarioResult:
-    ...
 def run_trial(spec: EpsilonSpec, e0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"]) -> TrialOutcome:
     ...
 def run_trials(spec: EpsilonSpec, seed: typing.SupportsInt | typing.SupportsIndex, first: typing.SupportsInt | typing.SupportsIndex, count: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex = 0) -> TrialBatch:

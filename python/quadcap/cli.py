@@ -56,7 +56,7 @@ class _Cli(click.Group):
             sys.exit(exc.exit_code)
         except (KeyboardInterrupt, click.Abort):
             click.echo("quadcap: interrupted", err=True)
-            sys.exit(130)
+            sys.exit(interrupt.EXIT_CODE)
         except click.ClickException as exc:
             click.echo(f"quadcap: error: {exc.format_message()}", err=True)
             sys.exit(2)
@@ -238,8 +238,7 @@ def simulate(
     from quadcap import scenario  # after the checks: bad input is refused without SciPy
 
     with progress("steps", cfg.sim.steps, quiet or as_json) as update:
-        run = scenario.simulate(cfg, seed, progress=update)
-    scenario.write_results(run, out)
+        run = scenario.simulate(cfg, seed, progress=update, output=out)
     if as_json:
         click.echo(json.dumps({**run.summary, "output": str(out)}))
         return
@@ -261,12 +260,15 @@ def simulate(
 @force_option
 def plot(results: str, output: str | None, dpi: int, separate: bool, force: bool) -> None:
     """Plot RESULTS (from `quadcap simulate`): the paper's figures 3 and 4."""
+    from quadcap.formats.hdf5 import together
     from quadcap.plotting import figure_paths, plot_results
 
     out = Path(output) if output else Path(results).with_suffix(".png")
     for path in figure_paths(out, separate):
         output_path(str(path), path.name, force)
-    for path in plot_results(results, out, dpi=dpi, separate=separate):
+    with together():  # figures 3 and 4 appear together
+        written = plot_results(results, out, dpi=dpi, separate=separate)
+    for path in written:
         click.echo(f"wrote {path}")
 
 
@@ -453,6 +455,7 @@ def fit_rho(
     out = output_path(output, "", force) if output else None
     png = output_path(plot_path, "", force, "--plot") if plot_path else None
     from quadcap import fitting
+    from quadcap.formats.hdf5 import together
 
     if seed is None:
         seed = secrets.randbits(31)
@@ -479,18 +482,19 @@ def fit_rho(
             margins=margins,
             progress=update,
         )
-    if out is not None:
-        fitting.write_fit_results(str(out), fr.result, fr.settings, cfg.text, seed)
-    if png is not None:
-        from quadcap.plotting import plot_fit
+    with together():  # the fit file and its figure appear together
+        if out is not None:
+            fitting.write_fit_results(str(out), fr.result, fr.settings, cfg.text, seed)
+        if png is not None:
+            from quadcap.plotting import plot_fit
 
-        plot_fit(
-            fr.result,
-            str(png),
-            f"{cfg.airframe.name}: {fr.what}",
-            fr.what,
-            units=fr.settings["units"],
-        )
+            plot_fit(
+                fr.result,
+                str(png),
+                f"{cfg.airframe.name}: {fr.what}",
+                fr.what,
+                units=fr.settings["units"],
+            )
     if as_json:
         fits = {name: fit.as_dict() for name, fit in fr.result.fits.items()}
         click.echo(

@@ -68,7 +68,8 @@ DEFAULT_K_RANGE = (0.6, 1.0)  # health box of the fits: hover needs every paper 
 DEFAULT_SAMPLES = 300  # damage cases of a fit (the paper's table 2)
 DEFAULT_FOLDS = 5  # cross-validation folds of a fit
 SCHEDULES = ("step", "ramp", "points")
-# The longest run a config may ask for: a 1 ms step stores about 0.4 kB of results.
+# The longest run a config may ask for: a step writes about 0.3 kB of results (1.5 GB at the
+# limit); `quadcap simulate` holds only a stretch of them in memory (scenario.CHUNK_STEPS).
 MAX_STEPS = 5_000_000
 # Lost-thrust density per rotor behind the default R_d (docs/method.md §5.1), N^2/s.
 LOST_THRUST_DENSITY = 0.1

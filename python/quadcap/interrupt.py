@@ -12,23 +12,27 @@ Every run module calls its long C++ functions through `call`.
 
 Under the command line (`install`), writing a result file is `deferred`: a signal during the
 write is held (raised inside h5py it could be swallowed by a callback, "Exception ignored") and
-acted on at the writer's next `checkpoint` (between datasets) or when it returns, before the
-rename: the temporary file is removed and the command reports "interrupted". After
-`finishing` (just before the rename) signals are no-ops: the file in place is final and the
-command goes on to report it. So a completed write is never reported as interrupted and an
+acted on at the writer's next `checkpoint` (between datasets, or at once while a run that
+streams to the file computes its next stretch in `call`) or when it returns, before the rename:
+the temporary file is removed and the command reports "interrupted". After `finishing` (just
+before the rename) signals are no-ops: the file in place is final and the command goes on to
+report it. So a completed write is never reported as interrupted and an
 interrupted one never as written.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import sys
 import threading
 from collections.abc import Callable, Iterator
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 T = TypeVar("T")
 POLL = 0.05  # s between looks at the worker and the progress count
+EXIT_CODE = 130  # an interrupted command: 128 + SIGINT, as shells report Ctrl-C
 _finishing = False
 _held = {"depth": 0, "pending": False}
 
@@ -72,6 +76,17 @@ def install() -> None:
     signal.signal(signal.SIGTERM, _on_signal)
 
 
+def leave() -> NoReturn:
+    """Ends an interrupted command with EXIT_CODE at once; its clean-up (temporary files, worker
+    threads and processes, the Dask client) has run while the interruption unwound. Not through
+    interpreter finalisation: CPython then turns the exit code into death by SIGINT once an
+    interrupt has passed through some nested run of Python code (seen when Ctrl-C lands in the
+    imports under `python -m`), whatever code the program chose."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(EXIT_CODE)
+
+
 def finishing() -> None:
     """A result is about to be renamed into place: from now on the command completes (no-op
     unless `install` replaced the handlers)."""
@@ -109,17 +124,23 @@ def call(
     # worker is still inside C++ (std::terminate when it asks for the GIL back).
     threading.Thread(target=work, name="quadcap-core", daemon=True).start()
     reported = 0
+
+    def report() -> None:
+        nonlocal reported
+        done = _core.progress()
+        if progress is not None and done > reported:
+            progress(done - reported)
+            reported = done
+
     try:
         while not finished.wait(POLL):
-            if progress is not None:
-                done = _core.progress()
-                if done > reported:
-                    progress(done - reported)
-                    reported = done
+            checkpoint()  # a signal held by a write in progress (`deferred`) stops the call too
+            report()
     except BaseException:  # KeyboardInterrupt: stop the C++ loops, then leave
         _core.cancel()
         finished.wait()
         raise
+    report()
     if "error" in outcome:
         raise outcome["error"]
     return outcome["value"]

@@ -21,7 +21,7 @@ from quadcap import _core, cluster, flightlog, interrupt
 from quadcap.config import Config, EventRule, measure_units
 from quadcap.flightlog import FlightLog
 from quadcap.formats import replay as replay_format
-from quadcap.formats.hdf5 import check_output
+from quadcap.formats.hdf5 import check_output, together
 from quadcap.scenario import (
     Plan,
     assessment_attrs,
@@ -368,13 +368,15 @@ def replay_logs(
         raise ConfigError("--workers: local processes; with --scheduler the cluster's workers run")
     check_window(start, end)
     p = plan(config)
-    if len(logs) == 1 and scheduler is None:
+    if len(logs) > 1 or scheduler is not None:
+        rows = replay_many(logs, p, outputs, start, end, workers, scheduler)
+        replay_format.write_events(table, rows)
+        return rows
+    with together():  # the results file and its events table appear together
         run = replay(logs[0], p, start, end)
         write_results(run, outputs[0])
         rows = [
             {"log": str(logs[0]), "status": "ok", "output": str(outputs[0]), "summary": run.summary}
         ]
-    else:
-        rows = replay_many(logs, p, outputs, start, end, workers, scheduler)
-    replay_format.write_events(table, rows)
+        replay_format.write_events(table, rows)
     return rows

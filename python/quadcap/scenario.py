@@ -1,14 +1,16 @@
 """The real-time assessment of a simulated flight (docs/method.md §5 and 7).
 
 Data flow: `Config` -> `plan` (rho_hat's surrogate and epsilon resolved) -> `_core.ScenarioSpec`
--> the C++ 1 kHz loop (GIL released) -> arrays -> summary -> `formats.simulation`.
+-> the C++ 1 kHz loop (`_core.ScenarioRun`, GIL released), a stretch of steps at a time ->
+arrays -> summary and `formats.simulation`, each stretch appended to the file as it comes.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import secrets
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,6 +29,8 @@ from quadcap.schema import SEED_LIMIT, ConfigError
 # k_hat tracking is scored from this long after the fault onset (the filter's settling time).
 RMS_SETTLE = 0.5  # s
 ALTITUDE_ALARM = 1.0  # m, the altitude error the summary times
+# Steps a run streaming to its file holds in memory at a time (about 0.4 kB each).
+CHUNK_STEPS = 16384
 
 
 @dataclass(frozen=True)
@@ -216,11 +220,12 @@ def build_spec(p: Plan) -> Any:
 
 @dataclass
 class Run:
-    """One simulated scenario: the plan, the seed used, the C++ result arrays and the summary."""
+    """One simulated scenario: the plan, the seed used, the summary, and the C++ result arrays
+    (None when the run streamed to a file instead)."""
 
     plan: Plan
     seed: int
-    result: Any  # _core.ScenarioResult
+    result: Any  # _core.ScenarioResult or None
     summary: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -247,70 +252,111 @@ def simulate(
     noise: tuple[np.ndarray, np.ndarray] | None = None,
     profile: bool = False,
     progress: Callable[[int], None] | None = None,
+    output: str | Path | None = None,
 ) -> Run:
     """Runs a scenario. The seed is, in order: the argument, the config's `sim.seed`, a fresh
     random one. `noise` = (process, measurement) replaces the drawn noise (steps x 4 increments
-    on p, q, r, v_h; steps x 8 measurement errors). progress(n) is called as steps finish."""
+    on p, q, r, v_h; steps x 8 measurement errors). progress(n) is called as steps finish.
+
+    With `output`, the run streams to that results file CHUNK_STEPS steps at a time, so memory
+    does not grow with the duration, and `Run.result` is None; without, `Run.result` holds
+    every step. The numbers are the same either way."""
+    if output is not None:
+        c = config.config if isinstance(config, Plan) else config
+        simulation_format.check_space(output, c.sim.steps, c.airframe.rotor_count)
     p = config if isinstance(config, Plan) else plan(config)
     c = p.config
     if seed is None:
         seed = c.sim.seed if c.sim.seed is not None else draw_seed()
     seed = check_seed(seed)
-    spec = build_spec(p)
-    given = () if noise is None else tuple(np.ascontiguousarray(a, dtype=float) for a in noise)
-    result = interrupt.call(
-        _core.run_scenario, spec, seed, *given, profile=profile, progress=progress
+    process, measurement = (
+        (None, None) if noise is None else (np.ascontiguousarray(a, dtype=float) for a in noise)
     )
-    run = Run(p, seed, result)
-    run.summary = summarise(run)
+    loop = _core.ScenarioRun(build_spec(p), seed, process, measurement, profile)
+    summary = Summary(p, seed)
+    if output is None:
+        result = interrupt.call(loop.advance, loop.steps, progress=progress)
+        summary.add(result)
+        return Run(p, seed, result, summary.result())
+    with file_for(p, seed, output) as writer:
+        while not loop.done:
+            chunk = interrupt.call(loop.advance, CHUNK_STEPS, progress=progress)
+            writer.append(chunk)
+            summary.add(chunk)
+        run = Run(p, seed, None, summary.result())
+        writer.finish(run.summary)
     return run
+
+
+class Summary:
+    """The run's summary, built a stretch of steps at a time: fault onset, first P = 0 at or
+    after it, first altitude error > 1 m, the lead time between them, the RMS error of k_hat
+    per rotor from onset + 0.5 s to the P = 0 time (or to the end of the run if P never
+    reaches 0 or reaches it sooner), and the crash time."""
+
+    def __init__(self, p: Plan, seed: int) -> None:
+        self.plan, self.seed = p, seed
+        self.onset = p.config.onset
+        self.p_zero: float | None = None
+        self.alt_time: float | None = None
+        self.squares: np.ndarray | None = None  # sum of squared k_hat errors in the window
+        self.count = 0
+        self.last: Any = None  # the latest stretch: its end time and the run's crash
+
+    def add(self, r: Any) -> None:
+        time = np.asarray(r.time)
+        if not time.size:
+            return
+        self.last = r
+        c, onset = self.plan.config, self.onset
+        start = onset if onset is not None else 0.0
+        if self.p_zero is None:
+            self.p_zero = first_time(time, (time >= start) & (np.asarray(r.capability) <= 0.0))
+        if self.alt_time is None:
+            alt_err = np.abs(np.asarray(r.x)[:, 3] - c.controller.h_ref)
+            self.alt_time = first_time(time, alt_err > ALTITUDE_ALARM)
+        if onset is None:
+            return
+        sel = time >= onset + RMS_SETTLE
+        if self.p_zero is not None and self.p_zero > onset + RMS_SETTLE:
+            sel &= time <= self.p_zero
+        err = np.asarray(r.k_hat)[sel] - np.asarray(r.k)[sel]
+        squares = np.sum(err**2, axis=0)
+        self.squares = squares if self.squares is None else self.squares + squares
+        self.count += int(sel.sum())
+
+    def result(self) -> dict[str, Any]:
+        c, onset, p_zero, r = self.plan.config, self.onset, self.p_zero, self.last
+        end = float(r.time[-1])
+        lead = None if p_zero is None or self.alt_time is None else self.alt_time - p_zero
+        rms: list[float] | None = None
+        window = None
+        if onset is not None and self.count:
+            assert self.squares is not None
+            if p_zero is not None and p_zero > onset + RMS_SETTLE:
+                end = p_zero
+            rms = [float(v) for v in np.sqrt(self.squares / self.count)]
+            window = [onset + RMS_SETTLE, end]
+        return {
+            "seed": self.seed,
+            "airframe": c.airframe.name,
+            "duration": float(r.time[-1] + c.sim.dt),
+            "epsilon": self.plan.epsilon,
+            "epsilon_source": self.plan.epsilon_source,
+            "fault_onset": onset,
+            "p_zero_time": p_zero,
+            "altitude_error_time": self.alt_time,
+            "lead_time": lead,
+            "k_hat_rms": rms,
+            "k_hat_rms_window": window,
+            "crash_time": None if math.isnan(r.crash_time) else float(r.crash_time),
+            "crash_reason": r.crash_reason or None,
+        }
 
 
 def first_time(time: np.ndarray, mask: np.ndarray) -> float | None:
     idx = np.flatnonzero(mask)
     return float(time[idx[0]]) if idx.size else None
-
-
-def summarise(run: Run) -> dict[str, Any]:
-    """Fault onset, first P = 0 at or after it, first altitude error > 1 m, the lead time between
-    them, the RMS error of k_hat per rotor from onset + 0.5 s to the P = 0 time (or to the end of
-    the run if P never reaches 0 or reaches it sooner), and the crash time."""
-    r, c = run.result, run.config
-    time = np.asarray(r.time)
-    onset = c.onset
-    start = onset if onset is not None else 0.0
-    p = np.asarray(r.capability)
-    p_zero = first_time(time, (time >= start) & (p <= 0.0))
-    alt_err = np.abs(np.asarray(r.x)[:, 3] - c.controller.h_ref)
-    alt_time = first_time(time, alt_err > ALTITUDE_ALARM)
-    lead = None if p_zero is None or alt_time is None else alt_time - p_zero
-    rms: list[float] | None = None
-    window = None
-    if onset is not None:
-        end = float(time[-1])
-        if p_zero is not None and p_zero > onset + RMS_SETTLE:
-            end = p_zero
-        sel = (time >= onset + RMS_SETTLE) & (time <= end)
-        if sel.any():
-            err = np.asarray(r.k_hat)[sel] - np.asarray(r.k)[sel]
-            rms = [float(v) for v in np.sqrt(np.mean(err**2, axis=0))]
-            window = [onset + RMS_SETTLE, end]
-    crash = None if math.isnan(r.crash_time) else float(r.crash_time)
-    return {
-        "seed": run.seed,
-        "airframe": c.airframe.name,
-        "duration": float(time[-1] + c.sim.dt),
-        "epsilon": run.plan.epsilon,
-        "epsilon_source": run.plan.epsilon_source,
-        "fault_onset": onset,
-        "p_zero_time": p_zero,
-        "altitude_error_time": alt_time,
-        "lead_time": lead,
-        "k_hat_rms": rms,
-        "k_hat_rms_window": window,
-        "crash_time": crash,
-        "crash_reason": r.crash_reason or None,
-    }
 
 
 def format_summary(summary: dict[str, Any]) -> str:
@@ -360,14 +406,26 @@ def assessment_attrs(p: Plan) -> dict[str, Any]:
     return attrs
 
 
-def write_results(run: Run, path: str | Path) -> None:
-    """The run's results file (quadcap.formats.simulation), written atomically."""
-    simulation_format.write(
+@contextlib.contextmanager
+def file_for(p: Plan, seed: int, path: str | Path) -> Iterator[simulation_format.Writer]:
+    """The results file of a run of plan `p` (quadcap.formats.simulation), written atomically."""
+    c = p.config
+    with simulation_format.create(
         path,
-        result=run.result,
-        summary=run.summary,
-        assessment=assessment_attrs(run.plan),
-        rho_units=measure_units(run.config.assessment.measure),
-        config_text=run.config.text,
-        seed=run.seed,
-    )
+        rotors=c.airframe.rotor_count,
+        steps=c.sim.steps,
+        assessment=assessment_attrs(p),
+        rho_units=measure_units(c.assessment.measure),
+        config_text=c.text,
+        seed=seed,
+    ) as writer:
+        yield writer
+
+
+def write_results(run: Run, path: str | Path) -> None:
+    """The results file of a run held in memory (`simulate` without `output`)."""
+    if run.result is None:
+        raise ValueError("write_results: this run streamed to its file already")
+    with file_for(run.plan, run.seed, path) as writer:
+        writer.append(run.result)
+        writer.finish(run.summary)

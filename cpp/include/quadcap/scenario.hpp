@@ -1,21 +1,23 @@
-// The 1 kHz real-time assessment loop (docs/method.md §5, 7): truth dynamics with rotor damage and
-// noise,
-// PD control and allocation, the fault EKF, rotor health k_hat, rho_hat (fitted surrogate and
+// The 1 kHz real-time assessment loop (docs/method.md §5, 7): truth dynamics with rotor damage
+// and noise, PD control and allocation, the fault EKF, rotor health k_hat, rho_hat (fitted surrogate and
 // exact margin) and the capability P. Everything per step is fixed-size or max-size Eigen; the
-// result buffers are sized once per run.
+// result buffers are sized once per stretch of steps.
 #pragma once
 
 #include "quadcap/bounded_lsq.hpp"
 #include "quadcap/controller.hpp"
 #include "quadcap/ekf.hpp"
 #include "quadcap/facet_table.hpp"
+#include "quadcap/random.hpp"
 #include "quadcap/zonotope.hpp"
 
 #include <array>
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <limits>
 #include <memory>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -76,7 +78,7 @@ struct RhoFit {
     void validate(int rotors) const;
 };
 
-// The per-step estimation and assessment that the simulation loop (run_scenario) and the log
+// The per-step estimation and assessment that the simulation loop (ScenarioRun) and the log
 // replay (run_replay, replay.hpp) share: the fault EKF told the commanded virtual control
 // u_c = B_f f_c, rotor health k_hat from its fault estimate (paper eq. 23), rho_hat (the fitted
 // surrogate, eqs. 24-25, and the exact margin) at k_hat, and the capability P (eqs. 18, 26).
@@ -154,10 +156,11 @@ struct ScenarioSpec {
     std::shared_ptr<const FacetTable> margin;
 
     int rotors() const { return static_cast<int>(B_f.cols()); }
-    int steps() const;
+    std::int64_t steps() const;
     void validate() const;  // std::invalid_argument naming the field
 };
 
+using Clock = std::chrono::steady_clock;
 using Series = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // Mean wall time per step of each part of the loop, ns (filled when profiling is asked for).
@@ -171,25 +174,65 @@ struct StepProfile {
     double truth_margin = 0;  // exact margin at the true k (diagnostic, cached while k is fixed)
 };
 
+// The rows of a stretch of steps (one per step, the state at t_i and the command applied from
+// t_i), and the run as it stands after them.
 struct ScenarioResult {
-    Eigen::VectorXd time;                    // s, one row per recorded step
+    Eigen::VectorXd time;                    // s
     Series x, k, x_hat, d_hat, k_hat, f_c;   // truth, truth health, estimates, commands
     Eigen::VectorXd capability, rho_fit, rho_exact, rho_true;
-    Series process_noise, measurement_noise;  // the noise used, physical units (all steps)
+    Series process_noise, measurement_noise;  // the noise these steps used, physical units
     double crash_time = std::numeric_limits<double>::quiet_NaN();
     std::string crash_reason;  // empty: no crash
-    StepProfile profile;
-    // Certified evaluations of rho at k_hat: calls and refills per candidate level (level 0:
-    // passes over the whole table).
+    StepProfile profile;       // means over every step so far
+    // Certified evaluations of rho at k_hat so far: calls and refills per candidate level
+    // (level 0: passes over the whole table).
     std::int64_t margin_calls = 0;
     std::vector<std::int64_t> margin_refills;
 };
 
-// Runs the scenario. Noise is drawn from a seeded generator unless both noise arrays are given
+// A scenario run that advances a stretch of steps at a time, so that a long run streams to its
+// results file in pieces of bounded memory; one advance over every step is the whole run. The
+// pieces of a run are identical to the rows of the whole run: the loop keeps all its state
+// (truth, filter, rotor health, margin evaluators, noise generator) between calls.
+// Noise is drawn step by step from a seeded generator unless both noise arrays are given
 // (steps x 4 process increments, steps x 8 measurement errors, physical units; row i enters the
 // step from t_i to t_i+1 and the measurement at t_i+1).
-ScenarioResult run_scenario(const ScenarioSpec& spec, std::uint64_t seed,
-                            const Series* process_noise = nullptr,
-                            const Series* measurement_noise = nullptr, bool profile = false);
+class ScenarioRun {
+public:
+    ScenarioRun(ScenarioSpec spec, std::uint64_t seed, const Series* process_noise = nullptr,
+                const Series* measurement_noise = nullptr, bool profile = false);
+    ScenarioRun(const ScenarioRun&) = delete;
+    ScenarioRun& operator=(const ScenarioRun&) = delete;
+
+    // The next up to `steps` steps (fewer at the end of the run or at a crash, none once done).
+    ScenarioResult advance(std::int64_t steps);
+    bool done() const { return done_; }
+    std::int64_t steps_done() const { return next_; }
+    std::int64_t steps() const { return steps_; }
+
+private:
+    void assess(Clock::time_point& clock);
+    void stop(ScenarioResult& out, std::int64_t rows, double t, const char* reason);
+
+    ScenarioSpec spec_;
+    Effectiveness bf_;
+    Allocator allocator_;
+    FaultAssessment assessment_;
+    std::unique_ptr<CertifiedMargin> truth_;  // the true k's exact margin, for the record
+    Deviates<std::mt19937_64> noise_;
+    bool noise_given_ = false;
+    Series process_noise_, measurement_noise_;  // given noise (all steps)
+    Eigen::Vector4d q_sd_;
+    Measurement r_sd_;
+    State x_ref_ = State::Zero();
+    State x_;
+    RotorVector k_cached_;
+    double rho_true_ = std::numeric_limits<double>::quiet_NaN();
+    std::int64_t steps_ = 0, next_ = 0;
+    bool done_ = false, profile_ = false;
+    StepProfile sums_;  // ns summed over the steps so far
+    double crash_time_ = std::numeric_limits<double>::quiet_NaN();
+    std::string crash_reason_;
+};
 
 }  // namespace quadcap

@@ -6,7 +6,8 @@
   `seed` (-1 when none), `created` (UTC, ISO 8601).
 - Time series share the dataset `time` (s), an HDF5 dimension scale attached to their first axis,
   so netCDF tools and xarray (engine h5netcdf) see `time` as a coordinate. Column names of a
-  matrix are a second dimension scale of strings (`state`, `rotor`, `channel`, ...).
+  matrix are a second dimension scale of strings (`state`, `rotor`, `channel`, ...). Time
+  series are chunked and grow along time: a long run streams to its file a stretch at a time.
 - Datasets carry a `units` attribute. No compression filter: measured on the 60 s paper scenario,
   gzip made the file 2.6x smaller but took 8x the simulation time to write (README, Method notes).
 """
@@ -29,6 +30,7 @@ from quadcap.schema import ConfigError, describe, package_version
 
 KIND = "kind"
 TIME = "time"
+CHUNK_BYTES = 1 << 20  # HDF5 chunk of a growing series
 _STRING = h5py.string_dtype()
 
 
@@ -59,7 +61,8 @@ def check_output(path: str | Path, option: str, force: bool = False) -> Path:
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """A temporary path beside `path`, renamed to it when the block completes (any file type)."""
+    """A temporary path beside `path`, renamed to it when the block completes (any file type);
+    inside `together`, when that block completes."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
     os.close(fd)
@@ -69,12 +72,42 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         with interrupt.deferred():  # a signal while writing: acted on here, before the rename
             yield Path(tmp)
+        if _together is not None:
+            _together.append((Path(tmp), path))
+            return
         interrupt.finishing()  # once renamed, the file is reported, not interrupted
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+_together: list[tuple[Path, Path]] | None = None
+
+
+@contextlib.contextmanager
+def together() -> Iterator[None]:
+    """The files `atomic_path` writes in the block are renamed into place together when it
+    completes: one commit point for a command with several outputs, so that the work between
+    them stays interruptible and an error or interruption anywhere leaves none of them."""
+    global _together
+    if _together is not None:
+        raise RuntimeError("together: already inside a group of outputs")
+    pending: list[tuple[Path, Path]] = []
+    _together = pending
+    try:
+        yield
+        interrupt.finishing()
+        for tmp, path in pending:
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp, _ in pending:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        raise
+    finally:
+        _together = None
 
 
 @contextlib.contextmanager
@@ -103,11 +136,43 @@ def labels(f: h5py.File, name: str, values: Any, units: str = "") -> h5py.Datase
     return ds
 
 
-def time_axis(f: h5py.File, time: np.ndarray) -> h5py.Dataset:
-    ds = f.create_dataset(TIME, data=np.asarray(time, dtype=float))
-    ds.attrs["units"] = "s"
+def time_axis(f: h5py.File, rows: int) -> h5py.Dataset:
+    """The `time` dimension scale (s), growing as rows are appended (`grow`)."""
+    ds = growing(f, TIME, (), "s", rows)
     ds.make_scale(TIME)
     return ds
+
+
+def growing(
+    group: h5py.Group,
+    name: str,
+    columns: tuple[int, ...],
+    units: str,
+    rows: int,
+    *,
+    dims: Sequence[h5py.Dataset | None] = (),
+) -> h5py.Dataset:
+    """An empty series of float rows, extended by `grow` as a run goes; stored in chunks of
+    about CHUNK_BYTES, or of the `rows` expected when fewer (a short run stays small)."""
+    row_bytes = 8 * int(np.prod(columns, dtype=np.int64))
+    chunk = max(1, min(rows, CHUNK_BYTES // row_bytes))
+    ds = group.create_dataset(
+        name, shape=(0, *columns), maxshape=(None, *columns), chunks=(chunk, *columns), dtype=float
+    )
+    ds.attrs["units"] = units
+    for axis, scale in enumerate(dims):
+        if scale is not None:
+            ds.dims[axis].attach_scale(scale)
+    return ds
+
+
+def grow(ds: h5py.Dataset, rows: Any) -> None:
+    """Appends rows to a `growing` series."""
+    interrupt.checkpoint()  # a signal held during the write takes effect between datasets
+    rows = np.asarray(rows)
+    start = ds.shape[0]
+    ds.resize(start + len(rows), axis=0)
+    ds[start:] = rows
 
 
 def series(

@@ -69,7 +69,8 @@ def write(
 ) -> None:
     """Writes the layout above, atomically."""
     with hdf5.create(path, KIND, config_text=config_text, seed=None) as f:
-        simulation.write_common(f, time, arrays, rho_units)
+        m = arrays[ESTIMATE_K].shape[1]
+        simulation.Series(f, tuple(arrays), m, len(time), rho_units).append(time, arrays)
         units = "us (PWM)" if command_topic == "actuator_outputs" else "1 (normalised)"
         ds = hdf5.series(f["command"], "logged", command, units, dims=(f[hdf5.TIME], f["rotor"]))
         ds.attrs["topic"] = command_topic

@@ -1,7 +1,8 @@
 """The results file of `quadcap simulate` (kind `simulation`).
 
 /time                      (steps,) s, dimension scale; row i holds the state at t_i and
-                           the command applied from t_i
+                           the command applied from t_i. Every series is chunked along time:
+                           a run streams to its file a stretch of steps at a time.
 /state, /rotor, /channel   dimension scales: state names, rotor numbers 1..m, d channels
 /truth/x  /estimate/x      (steps, 8) phi, theta, psi, h, p, q, r, v_h (rad, m, rad/s, m/s)
 /truth/k  /estimate/k      (steps, m) rotor health (1 = healthy)
@@ -17,7 +18,10 @@ root attributes            kind, config, quadcap_version, seed, created, summary
 
 from __future__ import annotations
 
+import contextlib
 import json
+import shutil
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +30,7 @@ import numpy as np
 
 from quadcap.airframe import FAULT_CHANNELS, FAULT_UNITS, STATE_UNITS, STATES
 from quadcap.formats import hdf5
+from quadcap.schema import ConfigError
 
 KIND = "simulation"
 TRUTH_X, TRUTH_K = "truth/x", "truth/k"
@@ -40,64 +45,105 @@ P, RHO_FIT, RHO_EXACT, RHO_TRUE = (
 HEALTH_UNITS = "1 (rotor health, 1 = healthy)"
 
 
-def write_common(f: Any, time: np.ndarray, arrays: dict[str, np.ndarray], rho_units: str) -> None:
-    """The datasets a simulation and a replay share (`arrays` by key name)."""
-    t = hdf5.time_axis(f, time)
-    m = arrays[ESTIMATE_K].shape[1]
-    state = hdf5.labels(f, "state", STATES)
-    rotor = hdf5.labels(f, "rotor", list(range(1, m + 1)))
-    channel = hdf5.labels(f, "channel", FAULT_CHANNELS)
-    units = {
-        ESTIMATE_D: (", ".join(FAULT_UNITS), channel),
-        COMMAND_F: ("N", rotor),
-        P: ("1", None),
-    }
-    for key, data in arrays.items():
-        group, name = key.split("/")
-        g = f.require_group(group)
-        if key.endswith("/x"):
-            hdf5.series(g, name, data, ", ".join(STATE_UNITS), dims=(t, state))
-        elif key.endswith("/k"):
-            hdf5.series(g, name, data, HEALTH_UNITS, dims=(t, rotor))
-        elif key.startswith("assessment/rho"):
-            hdf5.series(g, name, data, rho_units, dims=(t,))
-        else:
-            u, scale = units[key]
-            hdf5.series(g, name, data, u, dims=(t, scale) if scale is not None else (t,))
+class Series:
+    """The time series a simulation and a replay share (`keys` by key name), growing as rows
+    are appended: `rows` is the number expected (it sets the chunk size of a short run)."""
+
+    def __init__(
+        self, f: Any, keys: tuple[str, ...], rotors: int, rows: int, rho_units: str
+    ) -> None:
+        t = hdf5.time_axis(f, rows)
+        state = hdf5.labels(f, "state", STATES)
+        rotor = hdf5.labels(f, "rotor", list(range(1, rotors + 1)))
+        channel = hdf5.labels(f, "channel", FAULT_CHANNELS)
+        layout = {  # key ending or name: units, column count, column labels
+            "x": (", ".join(STATE_UNITS), (len(STATES),), state),
+            "k": (HEALTH_UNITS, (rotors,), rotor),
+            "d": (", ".join(FAULT_UNITS), (len(FAULT_CHANNELS),), channel),
+            "f": ("N", (rotors,), rotor),
+            "P": ("1", (), None),
+        }
+        self.time = t
+        self.datasets: dict[str, Any] = {}
+        for key in keys:
+            group, name = key.split("/")
+            units, columns, scale = layout.get(name, (rho_units, (), None))
+            self.datasets[key] = hdf5.growing(
+                f.require_group(group), name, columns, units, rows, dims=(t, scale)
+            )
+
+    def append(self, time: np.ndarray, arrays: dict[str, np.ndarray]) -> None:
+        hdf5.grow(self.time, time)
+        for key, ds in self.datasets.items():
+            hdf5.grow(ds, arrays[key])
 
 
-def write(
+RESULT_FIELDS = {  # key: the _core.ScenarioResult field
+    TRUTH_X: "x",
+    TRUTH_K: "k",
+    ESTIMATE_X: "x_hat",
+    ESTIMATE_D: "d_hat",
+    ESTIMATE_K: "k_hat",
+    COMMAND_F: "f_c",
+    P: "capability",
+    RHO_FIT: "rho_fit",
+    RHO_EXACT: "rho_exact",
+    RHO_TRUE: "rho_true",
+}
+
+
+class Writer:
+    """A simulation file being written: `append` each stretch of steps of the run (a
+    `_core.ScenarioResult`), then `finish` with the summary."""
+
+    def __init__(self, f: Any, series: Series) -> None:
+        self.file, self.series = f, series
+
+    def append(self, result: Any) -> None:
+        arrays = {key: getattr(result, name) for key, name in RESULT_FIELDS.items()}
+        self.series.append(np.asarray(result.time), arrays)
+
+    def finish(self, summary: dict[str, Any]) -> None:
+        if summary.get("crash_time") is not None:
+            self.file.attrs["crash_time"] = summary["crash_time"]
+            self.file.attrs["crash_reason"] = summary["crash_reason"]
+        self.file.attrs["summary"] = json.dumps(summary)
+
+
+def file_bytes(steps: int, rotors: int) -> int:
+    """The size of a file of `steps` rows: time, two states, d, truth k, k_hat, f and four
+    scalar series, 8 bytes a value."""
+    return 8 * steps * (1 + 2 * len(STATES) + len(FAULT_CHANNELS) + 3 * rotors + 4)
+
+
+def check_space(path: str | Path, steps: int, rotors: int) -> None:
+    """Refuses a run whose file would not fit on the disk of `path`, before any work."""
+    folder = Path(path).parent
+    need, free = file_bytes(steps, rotors), shutil.disk_usage(folder).free
+    if need > free:
+        raise ConfigError(
+            f"sim.duration: {steps:,} steps need about {need / 1e9:.2f} GB of results, "
+            f"{folder} has {free / 1e9:.2f} GB free"
+        )
+
+
+@contextlib.contextmanager
+def create(
     path: str | Path,
     *,
-    result: Any,
-    summary: dict[str, Any],
+    rotors: int,
+    steps: int,
     assessment: dict[str, Any],
     rho_units: str,
     config_text: str,
     seed: int,
-) -> None:
-    """Writes the layout above from a `_core.ScenarioResult`, atomically."""
-    arrays = {
-        TRUTH_X: result.x,
-        TRUTH_K: result.k,
-        ESTIMATE_X: result.x_hat,
-        ESTIMATE_D: result.d_hat,
-        ESTIMATE_K: result.k_hat,
-        COMMAND_F: result.f_c,
-        P: result.capability,
-        RHO_FIT: result.rho_fit,
-        RHO_EXACT: result.rho_exact,
-        RHO_TRUE: result.rho_true,
-    }
+) -> Iterator[Writer]:
+    """The layout above for a run of up to `steps` steps, written atomically: the file appears
+    under `path` only when the block completes (after `Writer.finish`)."""
     with hdf5.create(path, KIND, config_text=config_text, seed=seed) as f:
-        write_common(
-            f, np.asarray(result.time), {k: np.asarray(v) for k, v in arrays.items()}, rho_units
-        )
+        writer = Writer(f, Series(f, tuple(RESULT_FIELDS), rotors, steps, rho_units))
         f["assessment"].attrs.update(assessment)
-        if summary.get("crash_time") is not None:
-            f.attrs["crash_time"] = summary["crash_time"]
-            f.attrs["crash_reason"] = summary["crash_reason"]
-        f.attrs["summary"] = json.dumps(summary)
+        yield writer
 
 
 @dataclass(frozen=True)
