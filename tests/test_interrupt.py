@@ -114,3 +114,24 @@ def test_a_signal_during_start_up_is_an_interruption_too(sig, tmp_path):
             assert "interrupted" not in err and "quadcap/__main__.py" not in err, err
         assert files(folder) == []
     assert codes.count(130) >= 5, codes  # most of the sweep lands in quadcap's start-up
+
+
+def test_outputs_written_together_appear_together_or_not_at_all(tmp_path):
+    """formats.hdf5.together: the files of one command are renamed into place when the block
+    completes; an interruption between them (fit-rho's figure after its file) leaves none."""
+    from quadcap.formats.hdf5 import atomic_path, together
+
+    a, b = tmp_path / "fit.h5", tmp_path / "fit.png"
+    with pytest.raises(KeyboardInterrupt), together():
+        with atomic_path(a) as tmp:
+            tmp.write_text("complete")
+        assert not a.exists()  # written, not yet in place
+        raise KeyboardInterrupt  # while the figure is drawn
+    assert list(tmp_path.iterdir()) == []
+    with together():
+        for path in (a, b):
+            with atomic_path(path) as tmp:
+                tmp.write_text(path.name)
+        assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fit.h5", "fit.png"]
+    assert b.read_text() == "fit.png"

@@ -5,7 +5,8 @@ The compiled kernels are exposed as they are (their docstrings carry the contrac
 section 4.3) checks its arguments in Python first; `FacetTable` gives exact margins under rotor
 damage (section 4.4). The real-time assessment: `simulate(load_config(path), seed)` runs a
 scenario's 1 kHz loop in C++ and returns a `Run` (arrays and summary); `write_results` and
-`plot_results` write its HDF5 file and the paper's figures 3 and 4.
+`plot_results` write its HDF5 file and the paper's figures 3 and 4. With `output=` the run
+streams to that file a stretch at a time instead (memory then does not grow with duration).
 
 Names are loaded on first use, so that `import quadcap` (and the CLI) start quickly.
 """
