@@ -185,3 +185,75 @@ def test_a_file_larger_than_the_free_space_is_refused_first(tmp_path, monkeypatc
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and "sim.duration: 10,000 steps need about" in lines[0]
     assert list(tmp_path.iterdir()) == []
+
+
+def _check_envelope(whole, env):
+    """Per span of ceil(n / E) rows, the kept rows hold the minimum and maximum of every column
+    of every series and of the estimate's errors (brute force over the whole arrays)."""
+    from quadcap.formats import simulation as fmt
+
+    n, span = whole.time.size, -(-whole.time.size // 70)
+    rows = np.searchsorted(whole.time, env.time)
+    np.testing.assert_array_equal(whole.time[rows], env.time)  # rows of the file, in order
+    assert rows[0] == 0 and rows[-1] == n - 1
+    series = {k: v.reshape(n, -1) for k, v in whole.arrays.items()}
+    series["x error"] = whole.arrays[fmt.ESTIMATE_X] - whole.arrays[fmt.TRUTH_X]
+    series["k error"] = whole.arrays[fmt.ESTIMATE_K] - whole.arrays[fmt.TRUTH_K]
+    for name, values in series.items():
+        for a in range(0, n, span):
+            inside = rows[(rows >= a) & (rows < a + span)]
+            for j in range(values.shape[1]):
+                block, kept = values[a : a + span, j], values[inside, j]
+                if np.isnan(block).any():  # a gap starts here: its first row is kept
+                    assert np.isnan(kept).any(), (name, a, j)
+                if np.isnan(block).all():
+                    continue
+                assert np.nanmax(kept) == np.nanmax(block), (name, a, j)
+                assert np.nanmin(kept) == np.nanmin(block), (name, a, j)
+    for key, values in env.arrays.items():
+        np.testing.assert_array_equal(values, whole.arrays[key][rows], err_msg=key)
+
+
+def test_an_envelope_keeps_every_extreme_of_every_span(paper, tmp_path, monkeypatch):
+    """formats.simulation.read(envelope=E) of a simulated run, a block at a time."""
+    from quadcap.formats import simulation as fmt
+
+    config = paper(
+        sim={"duration": 8.0, "initial_state": HOVER},
+        faults=[{"rotor": 3, "ramp": {"start": 1.0, "rate": 0.2, "floor": 0.5}}],
+    )
+    out = tmp_path / "r.h5"
+    simulate(config, seed=5, output=out)
+    whole = fmt.read(out)
+    assert fmt.read(out, envelope=4000).time.size == whole.time.size  # short: every row
+    monkeypatch.setattr(fmt, "BLOCK_ROWS", 1000)  # several blocks of whole spans
+    env = fmt.read(out, envelope=70)
+    _check_envelope(whole, env)
+    assert env.time.size < whole.time.size / 2
+
+
+def test_an_envelope_keeps_the_gaps(tmp_path):
+    """Series with NaN gaps (an exact margin that could not be evaluated): the envelope keeps a
+    row of each gap and the extremes of the values around it."""
+    from types import SimpleNamespace
+
+    from quadcap.formats import simulation as fmt
+
+    rng = np.random.default_rng(1)
+    n, m = 5003, 4
+    cols = {"x": 8, "k": m, "x_hat": 8, "d_hat": 4, "k_hat": m, "f_c": m}
+    result = SimpleNamespace(time=np.arange(n) * 1e-3)
+    for name, c in cols.items():
+        setattr(result, name, rng.normal(size=(n, c)))
+    for name in ("capability", "rho_fit", "rho_exact", "rho_true"):
+        setattr(result, name, rng.normal(size=n))
+    result.rho_exact[1000:1400] = np.nan  # a long gap, spanning spans
+    result.rho_exact[3001] = np.nan  # a one-row gap
+    result.k_hat[4000:, 2] = np.nan  # to the end
+    out = tmp_path / "gaps.h5"
+    with fmt.create(
+        out, rotors=m, steps=n, assessment={}, rho_units="1", config_text="", seed=0
+    ) as writer:
+        writer.append(result)
+        writer.finish({})
+    _check_envelope(fmt.read(out), fmt.read(out, envelope=70))

@@ -44,8 +44,13 @@ class _Run:
     summary: dict[str, Any]
 
 
+# Spans of rows a figure reads of a long file (the envelope of each, formats.simulation.read):
+# more than the pixel columns of a panel at the default resolution.
+ENVELOPE = 2000
+
+
 def _read_run(results: str | Path) -> _Run:
-    r = sim.read(results, "RESULTS")
+    r = sim.read(results, "RESULTS", envelope=ENVELOPE)
     a = r.arrays
     return _Run(
         t=r.time,
@@ -331,7 +336,7 @@ def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Pa
     and fitted) with the intervals of infeasible hover, the capability P, and the logged motor
     commands. Returns the path written."""
     _check_dpi(dpi)
-    r = replay_format.read(results)
+    r = replay_format.read(results, envelope=ENVELOPE)
     a, t, summary = r.arrays, r.time, r.summary
 
     import matplotlib

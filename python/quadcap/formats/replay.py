@@ -80,9 +80,11 @@ def write(
         f.attrs["summary"] = json.dumps(summary)
 
 
-def read(path: str | Path, option: str = "RESULTS") -> simulation.Results:
+def read(
+    path: str | Path, option: str = "RESULTS", envelope: int | None = None
+) -> simulation.Results:
     """A replay file read back (the simulation reader; `measured/x` instead of `truth/`)."""
-    return simulation.read(path, option, kinds=(KIND,))
+    return simulation.read(path, option, kinds=(KIND,), envelope=envelope)
 
 
 def event_rows(row: dict[str, Any]) -> list[dict[str, Any]]:

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from quadcap import interrupt
 from quadcap.airframe import FAULT_CHANNELS, FAULT_UNITS, STATE_UNITS, STATES
 from quadcap.formats import hdf5
 from quadcap.schema import ConfigError
@@ -159,27 +160,87 @@ class Results:
     assessment: dict[str, Any]  # /assessment attributes
 
 
-def read(path: str | Path, option: str = "RESULTS", kinds: tuple[str, ...] = (KIND,)) -> Results:
-    """Reads a simulation file (or, with `kinds`, a format that shares its layout)."""
+GROUPS = ("truth", "measured", "estimate", "command", "assessment")
+# (estimate, truth) pairs whose difference an envelope keeps too (a replay's truth: measured/x).
+ERRORS = ((ESTIMATE_X, TRUTH_X), (ESTIMATE_K, TRUTH_K), (ESTIMATE_X, "measured/x"))
+BLOCK_ROWS = 1 << 15  # rows read at a time for an envelope
+
+
+def read(
+    path: str | Path,
+    option: str = "RESULTS",
+    kinds: tuple[str, ...] = (KIND,),
+    envelope: int | None = None,
+) -> Results:
+    """Reads a simulation file (or, with `kinds`, a format that shares its layout).
+
+    With `envelope`, a file of more than 2 * envelope rows is read a block at a time (memory
+    of one block) and reduced to its envelope: the rows where any column of any series, or of
+    an estimate's error, takes its minimum or maximum (or first NaN) within each of `envelope`
+    equal spans of rows, plus the first and last row. A figure of the envelope looks like one
+    of every row: each pixel column still spans the extremes of every trace."""
     with hdf5.open_results(path, kinds, option) as f:
-        arrays, units = {}, {}
-        for group in ("truth", "measured", "estimate", "command", "assessment"):
+        datasets, units = {}, {}
+        for group in GROUPS:
             if group in f:
                 for name, ds in f[group].items():
-                    arrays[f"{group}/{name}"] = ds[()]
+                    datasets[f"{group}/{name}"] = ds
                     units[f"{group}/{name}"] = hdf5.text_attr(ds, "units")
         for key in (ESTIMATE_X, ESTIMATE_K, P, RHO_EXACT):
-            if key not in arrays:
+            if key not in datasets:
                 raise KeyError(f"no dataset {key}")
+        n = f[hdf5.TIME].shape[0]
+        if envelope is None or n <= 2 * envelope:
+            time, arrays = f[hdf5.TIME][()], {k: ds[()] for k, ds in datasets.items()}
+        else:
+            time, arrays = _read_envelope(f[hdf5.TIME], datasets, -(-n // envelope))
         summary = json.loads(hdf5.text_attr(f, "summary", "{}"))
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         assessment = dict(f["assessment"].attrs)
         return Results(
-            hdf5.text_attr(f, hdf5.KIND),
-            f[hdf5.TIME][()],
-            arrays,
-            units,
-            summary,
-            attrs,
-            assessment,
+            hdf5.text_attr(f, hdf5.KIND), time, arrays, units, summary, attrs, assessment
         )
+
+
+def _read_envelope(
+    time: Any, datasets: dict[str, Any], span: int
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """`read`'s envelope with spans of `span` rows, a whole number of spans per block."""
+    n, step = time.shape[0], span * max(1, BLOCK_ROWS // span)
+    kept_t: list[np.ndarray] = []
+    kept: dict[str, list[np.ndarray]] = {k: [] for k in datasets}
+    for a in range(0, n, step):
+        interrupt.checkpoint()
+        block = {k: ds[a : a + step] for k, ds in datasets.items()}
+        rows = _extremes(block, span, first=a == 0, last=a + step >= n)
+        kept_t.append(time[a : a + step][rows])
+        for k, values in block.items():
+            kept[k].append(values[rows])
+    return np.concatenate(kept_t), {k: np.concatenate(v) for k, v in kept.items()}
+
+
+def _extremes(block: dict[str, np.ndarray], span: int, first: bool, last: bool) -> np.ndarray:
+    """Sorted row indices of the block's extremes per span of rows (see `read`)."""
+    n = len(next(iter(block.values())))
+    columns = [v.reshape(n, -1) for v in block.values()]
+    columns += [block[e] - block[t] for e, t in ERRORS if e in block and t in block]
+    data = np.concatenate(columns, axis=1)
+    picks = [np.array([0] if first else [], dtype=np.intp)]
+    if last:
+        picks.append(np.array([n - 1]))
+    full = n // span * span
+    for start, stop in ((0, full), (full, n)):  # the whole spans, then a short last one
+        if stop <= start:
+            continue
+        width = span if start == 0 else stop - start
+        d = data[start:stop].reshape(-1, width, data.shape[1])
+        base = start + np.arange(d.shape[0])[:, None] * width
+        nan = np.isnan(d)
+        if nan.any():  # a gap: keep its first row, and the extremes of the values around it
+            picks.append((np.argmax(nan, axis=1) + base).ravel())
+            picks.append((np.argmin(np.where(nan, np.inf, d), axis=1) + base).ravel())
+            picks.append((np.argmax(np.where(nan, -np.inf, d), axis=1) + base).ravel())
+        else:
+            picks.append((np.argmin(d, axis=1) + base).ravel())
+            picks.append((np.argmax(d, axis=1) + base).ravel())
+    return np.unique(np.concatenate(picks))
