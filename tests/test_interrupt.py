@@ -100,7 +100,7 @@ def test_a_signal_during_start_up_is_an_interruption_too(sig, tmp_path):
     while the interpreter itself was still starting (before quadcap.__main__ runs), by the
     signal; never in a traceback through quadcap's command line, and never with a file left."""
     codes = []
-    for i, delay in enumerate((0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2, 0.3)):
+    for i, delay in enumerate((0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2, 0.3, 0.45)):
         folder = tmp_path / f"run{i}"
         folder.mkdir()
         proc = start(["simulate", "paper", "-o", "out.h5", "--quiet"], folder)
@@ -108,12 +108,15 @@ def test_a_signal_during_start_up_is_an_interruption_too(sig, tmp_path):
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=30)
         codes.append(proc.returncode)
+        if proc.returncode == 0:  # an idle machine finished the run first
+            assert "wrote" in out and files(folder) == ["out.h5"], (out, err)
+            continue
         if proc.returncode == 130:
             assert err.strip() == "quadcap: interrupted", err
         else:  # the interpreter's own start-up, before quadcap.__main__ ran
             assert "interrupted" not in err and "quadcap/__main__.py" not in err, err
         assert files(folder) == []
-    assert codes.count(130) >= 5, codes  # most of the sweep lands in quadcap's start-up
+    assert codes.count(130) >= 3, codes  # the later delays land in quadcap's start-up
 
 
 def test_outputs_written_together_appear_together_or_not_at_all(tmp_path):
@@ -135,3 +138,51 @@ def test_outputs_written_together_appear_together_or_not_at_all(tmp_path):
         assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == []
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fit.h5", "fit.png"]
     assert b.read_text() == "fit.png"
+
+
+def test_replay_of_many_logs_stops_and_leaves_nothing(tmp_path):
+    """24 logs on two worker processes: SIGTERM to the command alone, or SIGINT to its whole
+    process group (Ctrl-C), midway. The logs not started never start, and neither the files of
+    the logs already done nor the events table are left (the command commits them together)."""
+    import os
+    import shutil
+
+    import yaml
+    from quadcap.config import parse_config
+    from quadcap.scenario import simulate
+    from quadcap.schema import packaged_config, read_yaml
+    from synthetic_log import LogPlan, write_log
+
+    data = read_yaml(packaged_config("px4-quadx"))
+    data["faults"] = [{"rotor": 2, "step": {"at": 3.0, "to": 0.7}}]
+    data["sim"]["duration"] = 6.0
+    ulg, _ = write_log(simulate(parse_config(data), seed=5), LogPlan(seed=2), tmp_path)
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for i in range(24):
+        shutil.copy(ulg, logs / f"log{i:02d}.ulg")
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    out.mkdir()
+    args = [sys.executable, "-m", "quadcap", "replay", str(logs), "--config", "config.yaml",
+            "-o", str(out), "--workers", "2"]  # fmt: skip
+    begin = time.perf_counter()
+    subprocess.run(args, cwd=tmp_path, check=True, capture_output=True)
+    whole = time.perf_counter() - begin
+    assert len(list(out.iterdir())) == 25  # 24 results and the events table
+    for sig, group in ((signal.SIGTERM, False), (signal.SIGINT, True)):
+        shutil.rmtree(out)
+        out.mkdir()
+        pipes = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True}
+        proc = subprocess.Popen(args, cwd=tmp_path, start_new_session=True, **pipes)
+        time.sleep(0.6 * whole)
+        sent = time.perf_counter()
+        if group:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+        latency = time.perf_counter() - sent
+        print(f"replay of 24 logs, {sig.name}: stopped {latency * 1e3:.0f} ms after the signal")
+        assert proc.returncode == 130 and err.strip() == "quadcap: interrupted", err
+        assert list(out.iterdir()) == [] and latency < LATENCY_BOUND

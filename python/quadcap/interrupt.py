@@ -76,6 +76,14 @@ def install() -> None:
     signal.signal(signal.SIGTERM, _on_signal)
 
 
+def worker() -> None:
+    """A worker process of a command (its pool's initializer): Ctrl-C, which reaches the whole
+    process group, is ignored and SIGTERM kills. The command stops its workers itself when
+    interrupted (terminates them) and removes what they wrote (formats.hdf5.together)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def leave() -> NoReturn:
     """Ends an interrupted command with EXIT_CODE at once; its clean-up (temporary files, worker
     threads and processes, the Dask client) has run while the interruption unwound. Not through

@@ -9,8 +9,8 @@ a Dask cluster; each task reads, assesses and writes one log and returns its tab
 
 from __future__ import annotations
 
+import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -21,7 +21,7 @@ from quadcap import _core, cluster, flightlog, interrupt
 from quadcap.config import Config, EventRule, measure_units
 from quadcap.flightlog import FlightLog
 from quadcap.formats import replay as replay_format
-from quadcap.formats.hdf5 import check_output, together
+from quadcap.formats.hdf5 import check_output, staged, together
 from quadcap.scenario import (
     Plan,
     assessment_attrs,
@@ -320,12 +320,23 @@ def replay_many(
     count = min(len(logs), workers or os.cpu_count() or 1)
     if count <= 1:
         return [replay_one(log, p, start, end, out) for log, out in zip(logs, outputs, strict=True)]
-    with ProcessPoolExecutor(max_workers=count) as pool:
-        futures = [
-            pool.submit(replay_one, log, p, start, end, out)
+    # Interrupted, the command stops its workers at once (a log's C++ loop cannot be left
+    # otherwise); what they had written is removed (formats.hdf5.together).
+    pool = multiprocessing.Pool(count, initializer=interrupt.worker)
+    try:
+        pending = [
+            pool.apply_async(replay_one, (log, p, start, end, out))
             for log, out in zip(logs, outputs, strict=True)
         ]
-        return [f.result() for f in futures]
+        rows = [r.get() for r in pending]
+    except BaseException:
+        pool.terminate()
+        raise
+    else:
+        pool.close()
+    finally:
+        pool.join()
+    return rows
 
 
 EVENTS_TABLE = "events.csv"  # the table of several logs' events, beside their results files
@@ -369,8 +380,13 @@ def replay_logs(
     check_window(start, end)
     p = plan(config)
     if len(logs) > 1 or scheduler is not None:
-        rows = replay_many(logs, p, outputs, start, end, workers, scheduler)
-        replay_format.write_events(table, rows)
+        with together():  # every results file and the events table appear together
+            files = [staged(out) for out in outputs]
+            rows = replay_many(logs, p, files, start, end, workers, scheduler)
+            for row, out in zip(rows, outputs, strict=True):
+                if row["output"] is not None:
+                    row["output"] = str(out)
+            replay_format.write_events(table, rows)
         return rows
     with together():  # the results file and its events table appear together
         run = replay(logs[0], p, start, end)

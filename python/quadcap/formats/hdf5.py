@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -62,7 +63,8 @@ def check_output(path: str | Path, option: str, force: bool = False) -> Path:
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path beside `path`, renamed to it when the block completes (any file type);
-    inside `together`, when that block completes."""
+    inside `together`, when that block completes (a `staged` path: at once, the group commits
+    it)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
     os.close(fd)
@@ -72,10 +74,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         with interrupt.deferred():  # a signal while writing: acted on here, before the rename
             yield Path(tmp)
-        if _together is not None:
+        if _together is not None and path not in (t for t, _ in _together):
             _together.append((Path(tmp), path))
             return
-        interrupt.finishing()  # once renamed, the file is reported, not interrupted
+        if _together is None:
+            interrupt.finishing()  # once renamed, the file is reported, not interrupted
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -88,9 +91,10 @@ _together: list[tuple[Path, Path]] | None = None
 
 @contextlib.contextmanager
 def together() -> Iterator[None]:
-    """The files `atomic_path` writes in the block are renamed into place together when it
-    completes: one commit point for a command with several outputs, so that the work between
-    them stays interruptible and an error or interruption anywhere leaves none of them."""
+    """The files `atomic_path` writes in the block, and the `staged` ones, are renamed into
+    place together when it completes: one commit point for a command with several outputs, so
+    that the work between them stays interruptible and an error or interruption anywhere
+    leaves none of them."""
     global _together
     if _together is not None:
         raise RuntimeError("together: already inside a group of outputs")
@@ -100,14 +104,27 @@ def together() -> Iterator[None]:
         yield
         interrupt.finishing()
         for tmp, path in pending:
-            os.replace(tmp, path)
+            if tmp.exists():  # a staged file no worker wrote (its log failed) is not an output
+                os.replace(tmp, path)
     except BaseException:
-        for tmp, _ in pending:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
+        for tmp, _ in pending:  # and the temporaries of a worker stopped while writing one
+            for path in (tmp, *tmp.parent.glob(f".{glob.escape(tmp.name)}.*.tmp")):
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(path)
         raise
     finally:
         _together = None
+
+
+def staged(path: str | Path) -> Path:
+    """Inside `together`: a hidden name beside `path` for another process (a worker) to write,
+    renamed to `path` when the group completes if it was written, removed otherwise."""
+    if _together is None:
+        raise RuntimeError("staged: only inside together()")
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.staged")
+    _together.append((tmp, path))
+    return tmp
 
 
 @contextlib.contextmanager
