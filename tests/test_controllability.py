@@ -106,6 +106,7 @@ def test_batch_equals_single_calls(case, cases, rnd):
     eta = np.array(
         [[rnd.choice([0.0, 1.0, rnd.uniform(0.01, 1.0)]) for _ in range(m)] for _ in range(cases)]
     )
+    assume(not any(rank_is_ambiguous(b_f * e) for e in (np.ones(m), *eta)))
     got = quadcap.acai_batch(b_f, f_min, f_max, g, eta)
     want = [quadcap.acai(b_f * e, f_min, f_max, g) for e in eta]
     np.testing.assert_allclose(got, want, atol=1e-10, rtol=1e-10)  # normals reused: rounding

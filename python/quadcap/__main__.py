@@ -17,13 +17,15 @@ def run() -> None:
         from quadcap.cli import main
 
         main()
-    except KeyboardInterrupt:  # during the import: the command line reports the rest itself
-        print("quadcap: interrupted", file=sys.stderr)
-        interrupt.leave()
     except SystemExit as exc:
         if exc.code == interrupt.EXIT_CODE:
             interrupt.leave()
         raise
+    except BaseException as exc:  # during the import: the command line reports the rest itself
+        if not interrupt.by_signal(exc):
+            raise
+        print("quadcap: interrupted", file=sys.stderr)
+        interrupt.leave()
 
 
 if __name__ == "__main__":

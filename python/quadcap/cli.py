@@ -13,10 +13,11 @@ import shutil
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import click
 
+from quadcap import interrupt
 from quadcap.config import (
     DEFAULT_FOLDS,
     DEFAULT_HORIZON,
@@ -47,26 +48,33 @@ class _Cli(click.Group):
 
     def main(self, *args: Any, **kwargs: Any) -> Any:  # type: ignore[override]
         kwargs["standalone_mode"] = False
-        from quadcap import interrupt
-
         interrupt.install()
         try:
             result = super().main(*args, **kwargs)
         except click.exceptions.Exit as exc:
             sys.exit(exc.exit_code)
-        except (KeyboardInterrupt, click.Abort):
-            click.echo("quadcap: interrupted", err=True)
-            sys.exit(interrupt.EXIT_CODE)
-        except click.ClickException as exc:
-            click.echo(f"quadcap: error: {exc.format_message()}", err=True)
-            sys.exit(2)
-        except ValueError as exc:  # ConfigError and the core's argument checks
-            click.echo(f"quadcap: error: {exc}", err=True)
-            sys.exit(2)
-        except OSError as exc:  # e.g. the disk filled up while writing
-            click.echo(f"quadcap: error: {exc.filename or ''}: {exc.strerror or exc}", err=True)
-            sys.exit(1)
+        except click.Abort:
+            interrupted()
+        except BaseException as exc:
+            if interrupt.by_signal(exc):
+                interrupted()
+            if isinstance(exc, click.ClickException):
+                click.echo(f"quadcap: error: {exc.format_message()}", err=True)
+                sys.exit(2)
+            if isinstance(exc, ValueError):  # ConfigError and the core's argument checks
+                click.echo(f"quadcap: error: {exc}", err=True)
+                sys.exit(2)
+            if isinstance(exc, OSError):  # e.g. the disk filled up while writing
+                what = f"{exc.filename or ''}: {exc.strerror or exc}"
+                click.echo(f"quadcap: error: {what}", err=True)
+                sys.exit(1)
+            raise
         sys.exit(result if isinstance(result, int) else 0)
+
+
+def interrupted() -> NoReturn:
+    click.echo("quadcap: interrupted", err=True)
+    sys.exit(interrupt.EXIT_CODE)
 
 
 def config_argument(func: Any) -> Any:

@@ -76,6 +76,19 @@ def install() -> None:
     signal.signal(signal.SIGTERM, _on_signal)
 
 
+def by_signal(exc: BaseException) -> bool:
+    """Whether `exc` is an interruption, or came from one: a signal during the import of a
+    compiled module (SciPy's, pybind11's) surfaces as ImportError "initialization failed"
+    raised from the KeyboardInterrupt."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__  # type: ignore[assignment]
+    return False
+
+
 def worker() -> None:
     """A worker process of a command (its pool's initializer): Ctrl-C, which reaches the whole
     process group, is ignored and SIGTERM kills. The command stops its workers itself when
