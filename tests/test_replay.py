@@ -566,11 +566,23 @@ def test_cli_replay_on_dask_matches_local(quad_step, local_cluster, tmp_path):
     config = parse_config(data)
     p = plan(config)
     logs = [ulg, csv_folder]
-    local = replay.replay_many(logs, p, [tmp_path / "a.h5", tmp_path / "b.h5"], workers=1)
-    remote = replay.replay_many(
-        logs, p, [tmp_path / "c.h5", tmp_path / "d.h5"], scheduler=local_cluster.scheduler_address
+    done: dict[str, list[int]] = {"local": [], "pool": [], "dask": []}
+    local = replay.replay_many(
+        logs, p, [tmp_path / "a.h5", tmp_path / "b.h5"], workers=1, progress=done["local"].append
     )
-    assert [r["summary"]["events"] for r in local] == [r["summary"]["events"] for r in remote]
+    pooled = replay.replay_many(
+        logs, p, [tmp_path / "e.h5", tmp_path / "f.h5"], workers=2, progress=done["pool"].append
+    )
+    remote = replay.replay_many(
+        logs,
+        p,
+        [tmp_path / "c.h5", tmp_path / "d.h5"],
+        scheduler=local_cluster.scheduler_address,
+        progress=done["dask"].append,
+    )
+    for rows in (pooled, remote):
+        assert [r["summary"]["events"] for r in local] == [r["summary"]["events"] for r in rows]
+    assert done == {"local": [1, 1], "pool": [1, 1], "dask": [1, 1]}  # one step per log
     np.testing.assert_array_equal(
         fmt.read(tmp_path / "a.h5").arrays[fmt.ESTIMATE_K],
         fmt.read(tmp_path / "c.h5").arrays[fmt.ESTIMATE_K],

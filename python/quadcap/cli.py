@@ -327,6 +327,7 @@ def plot(results: str, output: str | None, dpi: int, separate: bool, force: bool
 )
 @force_option
 @json_option
+@quiet_option
 def replay(
     logs: tuple[str, ...],
     config: str,
@@ -337,6 +338,7 @@ def replay(
     scheduler: str | None,
     force: bool,
     as_json: bool,
+    quiet: bool,
 ) -> None:
     """Assess recorded PX4 flights: LOG is a ULog file (.ulg), a folder of .ulg files, or a
     folder of one log's ulog2csv CSV files.
@@ -352,7 +354,8 @@ def replay(
     cfg = read_config(config)
     paths = rp.expand_logs(list(logs))
     outputs, table = rp.output_paths(paths, output, force)
-    rows = rp.replay_logs(paths, cfg, outputs, table, start, end, workers, scheduler)
+    with progress("logs", len(paths), quiet or as_json or len(paths) == 1) as update:
+        rows = rp.replay_logs(paths, cfg, outputs, table, start, end, workers, scheduler, update)
     failed = [r for r in rows if r["status"] != "ok"]
     if as_json:
         summaries = [r.get("summary") or {"log": r["log"], "error": r["error"]} for r in rows]

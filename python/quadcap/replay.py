@@ -9,8 +9,10 @@ a Dask cluster; each task reads, assesses and writes one log and returns its tab
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -303,39 +305,57 @@ def replay_many(
     end: float | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Rows of `replay_one` for every log (in order): on `workers` processes (default: every
-    core), or as one task per log on the Dask cluster at `scheduler`."""
+    core), or as one task per log on the Dask cluster at `scheduler`. progress(1) is called as
+    each log's row comes in."""
     check_window(start, end)
+    jobs = list(zip(logs, outputs, strict=True))
+
+    def collect(waits: list[Callable[[], dict[str, Any]]]) -> list[dict[str, Any]]:
+        rows = []
+        for wait in waits:  # in order, each as it completes
+            rows.append(wait())
+            if progress is not None:
+                progress(1)
+        return rows
+
     if scheduler is not None:
         client = cluster.connect(scheduler)
         try:
-            futures = [
-                client.submit(replay_one, str(log), p, start, end, str(out), pure=False)
-                for log, out in zip(logs, outputs, strict=True)
-            ]
-            return list(client.gather(futures))
+            return collect(
+                [
+                    client.submit(replay_one, str(log), p, start, end, str(out), pure=False).result
+                    for log, out in jobs
+                ]
+            )
         finally:
             client.close()
     count = min(len(logs), workers or os.cpu_count() or 1)
     if count <= 1:
-        return [replay_one(log, p, start, end, out) for log, out in zip(logs, outputs, strict=True)]
+        return collect(
+            [functools.partial(replay_one, log, p, start, end, out) for log, out in jobs]
+        )
     # Interrupted, the command stops its workers at once (a log's C++ loop cannot be left
-    # otherwise); what they had written is removed (formats.hdf5.together).
-    pool = multiprocessing.Pool(count, initializer=interrupt.worker)
+    # otherwise); what they had written is removed (formats.hdf5.together). A signal during
+    # the forks is held: raised in the fork hooks it would be swallowed ("Exception ignored").
+    pool = None
     try:
-        pending = [
-            pool.apply_async(replay_one, (log, p, start, end, out))
-            for log, out in zip(logs, outputs, strict=True)
-        ]
-        rows = [r.get() for r in pending]
+        with interrupt.deferred():
+            pool = multiprocessing.Pool(count, initializer=interrupt.worker)
+        rows = collect(
+            [pool.apply_async(replay_one, (log, p, start, end, out)).get for log, out in jobs]
+        )
     except BaseException:
-        pool.terminate()
+        if pool is not None:
+            pool.terminate()
         raise
     else:
         pool.close()
     finally:
-        pool.join()
+        if pool is not None:
+            pool.join()
     return rows
 
 
@@ -371,10 +391,11 @@ def replay_logs(
     end: float | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> list[dict[str, Any]]:
     """`quadcap replay`: every log's results file and the events table of all of them; the
     rows of that table. A single local log's error is raised (nothing is written); with several,
-    a bad log is a row with its error and does not stop the others."""
+    a bad log is a row with its error and does not stop the others. progress(1) per log."""
     if workers is not None and scheduler is not None:
         raise ConfigError("--workers: local processes; with --scheduler the cluster's workers run")
     check_window(start, end)
@@ -382,7 +403,7 @@ def replay_logs(
     if len(logs) > 1 or scheduler is not None:
         with together():  # every results file and the events table appear together
             files = [staged(out) for out in outputs]
-            rows = replay_many(logs, p, files, start, end, workers, scheduler)
+            rows = replay_many(logs, p, files, start, end, workers, scheduler, progress)
             for row, out in zip(rows, outputs, strict=True):
                 if row["output"] is not None:
                     row["output"] = str(out)
@@ -395,4 +416,6 @@ def replay_logs(
             {"log": str(logs[0]), "status": "ok", "output": str(outputs[0]), "summary": run.summary}
         ]
         replay_format.write_events(table, rows)
+    if progress is not None:
+        progress(1)
     return rows
