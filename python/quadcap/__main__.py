@@ -24,7 +24,7 @@ def run() -> None:
     except BaseException as exc:  # during the import: the command line reports the rest itself
         if not interrupt.by_signal(exc):
             raise
-        print("quadcap: interrupted", file=sys.stderr)
+        print(interrupt.MESSAGE, file=sys.stderr)
         interrupt.leave()
 
 

@@ -73,7 +73,7 @@ class _Cli(click.Group):
 
 
 def interrupted() -> NoReturn:
-    click.echo("quadcap: interrupted", err=True)
+    click.echo(interrupt.MESSAGE, err=True)
     sys.exit(interrupt.EXIT_CODE)
 
 

@@ -320,6 +320,15 @@ def sample_health(
     return rng.uniform(lo, hi, size=(samples, rotors))
 
 
+def check_sampling(samples: int, folds: int, names: tuple[str, str] = ("samples", "folds")) -> int:
+    """The sample count (10 to MAX_SAMPLES) and the folds (2 to the samples) of a fit, checked
+    under the option `names`; the sample count."""
+    samples = int(check_number(samples, names[0], integer=True, minimum=10, maximum=MAX_SAMPLES))
+    if not 2 <= folds <= samples:
+        raise ConfigError(f"{names[1]}: expected 2 to {samples}, got {folds}")
+    return samples
+
+
 def fit_rho(
     margin: Callable[[np.ndarray], np.ndarray],
     rotors: int,
@@ -334,10 +343,7 @@ def fit_rho(
 ) -> FitResult:
     """Samples, exact margins (margin(k) for k: cases x m), the three paper families and the
     multilinear surrogate. progress(count) is called as samples are evaluated."""
-    if samples < 10:
-        raise ConfigError(f"samples: expected at least 10, got {samples}")
-    if not 2 <= folds <= samples:
-        raise ConfigError(f"folds: expected 2 to {samples}, got {folds}")
+    samples = check_sampling(samples, folds)
     levels = resolve_grid_levels(rotors, grid_levels)
     rng = np.random.default_rng(seed)
     k = sample_health(rng, samples, rotors, k_range)
@@ -392,9 +398,7 @@ def fit_airframe(
     horizon = float(check_number(horizon, "--horizon", positive=True, maximum=MAX_HORIZON))
     steps = int(check_number(steps, "--steps", integer=True, minimum=1, maximum=MAX_ZOH_STEPS))
     k_range = check_k_range(k_range, "--k-range")
-    samples = int(check_number(samples, "--samples", integer=True, minimum=10, maximum=MAX_SAMPLES))
-    if not 2 <= folds <= samples:
-        raise ConfigError(f"--folds: expected 2 to {samples}, got {folds}")
+    samples = check_sampling(samples, folds, ("--samples", "--folds"))
     levels = resolve_grid_levels(airframe.rotor_count, grid_levels, "--grid-levels")
     if measure == "recovery":
         table = recovery.recovery_table(

@@ -33,6 +33,7 @@ from typing import Any, NoReturn, TypeVar
 T = TypeVar("T")
 POLL = 0.05  # s between looks at the worker and the progress count
 EXIT_CODE = 130  # an interrupted command: 128 + SIGINT, as shells report Ctrl-C
+MESSAGE = "quadcap: interrupted"  # on stderr
 _finishing = False
 _held = {"depth": 0, "pending": False}
 

@@ -299,9 +299,15 @@ class Summary:
         self.onset = p.config.onset
         self.p_zero: float | None = None
         self.alt_time: float | None = None
-        self.squares: np.ndarray | None = None  # sum of squared k_hat errors in the window
+        self.squares = np.zeros(p.config.airframe.rotor_count)  # squared k_hat errors, window
         self.count = 0
         self.last: Any = None  # the latest stretch: its end time and the run's crash
+
+    def window_end(self) -> float | None:
+        """The P = 0 time when it ends the k_hat RMS window (None: the run's end does)."""
+        p_zero, onset = self.p_zero, self.onset
+        settled = onset is not None and p_zero is not None and p_zero > onset + RMS_SETTLE
+        return p_zero if settled else None
 
     def add(self, r: Any) -> None:
         time = np.asarray(r.time)
@@ -318,25 +324,22 @@ class Summary:
         if onset is None:
             return
         sel = time >= onset + RMS_SETTLE
-        if self.p_zero is not None and self.p_zero > onset + RMS_SETTLE:
-            sel &= time <= self.p_zero
+        end = self.window_end()
+        if end is not None:
+            sel &= time <= end
         err = np.asarray(r.k_hat)[sel] - np.asarray(r.k)[sel]
-        squares = np.sum(err**2, axis=0)
-        self.squares = squares if self.squares is None else self.squares + squares
+        self.squares += np.sum(err**2, axis=0)
         self.count += int(sel.sum())
 
     def result(self) -> dict[str, Any]:
         c, onset, p_zero, r = self.plan.config, self.onset, self.p_zero, self.last
-        end = float(r.time[-1])
         lead = None if p_zero is None or self.alt_time is None else self.alt_time - p_zero
         rms: list[float] | None = None
         window = None
         if onset is not None and self.count:
-            assert self.squares is not None
-            if p_zero is not None and p_zero > onset + RMS_SETTLE:
-                end = p_zero
+            end = self.window_end()
             rms = [float(v) for v in np.sqrt(self.squares / self.count)]
-            window = [onset + RMS_SETTLE, end]
+            window = [onset + RMS_SETTLE, float(r.time[-1]) if end is None else end]
         return {
             "seed": self.seed,
             "airframe": c.airframe.name,

@@ -74,11 +74,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         with interrupt.deferred():  # a signal while writing: acted on here, before the rename
             yield Path(tmp)
-        if _together is not None and path not in (t for t, _ in _together):
-            _together.append((Path(tmp), path))
-            return
         if _together is None:
             interrupt.finishing()  # once renamed, the file is reported, not interrupted
+        elif path not in (t for t, _ in _together):  # a staged path is completed at once
+            _together.append((Path(tmp), path))  # renamed with the group
+            return
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

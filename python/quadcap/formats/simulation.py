@@ -46,6 +46,17 @@ P, RHO_FIT, RHO_EXACT, RHO_TRUE = (
 HEALTH_UNITS = "1 (rotor health, 1 = healthy)"
 
 
+def layout(name: str, rotors: int) -> tuple[tuple[int, ...], str | None]:
+    """The columns of a series by its name, and the label scale of those columns."""
+    columns = {
+        "x": ((len(STATES),), "state"),
+        "k": ((rotors,), "rotor"),
+        "d": ((len(FAULT_CHANNELS),), "channel"),
+        "f": ((rotors,), "rotor"),
+    }
+    return columns.get(name, ((), None))  # P and the rho series: one value a row
+
+
 class Series:
     """The time series a simulation and a replay share (`keys` by key name), growing as rows
     are appended: `rows` is the number expected (it sets the chunk size of a short run)."""
@@ -54,23 +65,30 @@ class Series:
         self, f: Any, keys: tuple[str, ...], rotors: int, rows: int, rho_units: str
     ) -> None:
         t = hdf5.time_axis(f, rows)
-        state = hdf5.labels(f, "state", STATES)
-        rotor = hdf5.labels(f, "rotor", list(range(1, rotors + 1)))
-        channel = hdf5.labels(f, "channel", FAULT_CHANNELS)
-        layout = {  # key ending or name: units, column count, column labels
-            "x": (", ".join(STATE_UNITS), (len(STATES),), state),
-            "k": (HEALTH_UNITS, (rotors,), rotor),
-            "d": (", ".join(FAULT_UNITS), (len(FAULT_CHANNELS),), channel),
-            "f": ("N", (rotors,), rotor),
-            "P": ("1", (), None),
+        scales = {
+            "state": hdf5.labels(f, "state", STATES),
+            "rotor": hdf5.labels(f, "rotor", list(range(1, rotors + 1))),
+            "channel": hdf5.labels(f, "channel", FAULT_CHANNELS),
+        }
+        units = {
+            "x": ", ".join(STATE_UNITS),
+            "k": HEALTH_UNITS,
+            "d": ", ".join(FAULT_UNITS),
+            "f": "N",
+            "P": "1",
         }
         self.time = t
         self.datasets: dict[str, Any] = {}
         for key in keys:
             group, name = key.split("/")
-            units, columns, scale = layout.get(name, (rho_units, (), None))
+            columns, scale = layout(name, rotors)
             self.datasets[key] = hdf5.growing(
-                f.require_group(group), name, columns, units, rows, dims=(t, scale)
+                f.require_group(group),
+                name,
+                columns,
+                units.get(name, rho_units),
+                rows,
+                dims=(t, scales[scale] if scale else None),
             )
 
     def append(self, time: np.ndarray, arrays: dict[str, np.ndarray]) -> None:
@@ -112,9 +130,11 @@ class Writer:
 
 
 def file_bytes(steps: int, rotors: int) -> int:
-    """The size of a file of `steps` rows: time, two states, d, truth k, k_hat, f and four
-    scalar series, 8 bytes a value."""
-    return 8 * steps * (1 + 2 * len(STATES) + len(FAULT_CHANNELS) + 3 * rotors + 4)
+    """The size of a file of `steps` rows: time and every series, 8 bytes a value."""
+    values = 1 + sum(
+        int(np.prod(layout(key.split("/")[1], rotors)[0], dtype=np.int64)) for key in RESULT_FIELDS
+    )
+    return 8 * steps * values
 
 
 def check_space(path: str | Path, steps: int, rotors: int) -> None:
