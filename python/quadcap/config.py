@@ -959,7 +959,14 @@ THRUST_MODELS = ("thr_mdl_fac", "quadratic")
 @dataclass(frozen=True)
 class ThrustModel:
     """Logged motor command -> thrust (N) through the throttle s in [0, 1]: ``quadratic``
-    f = c_t max(a s + b, 0)^2, or ``thr_mdl_fac`` f = f_max ((1 - fac) s + fac s^2)."""
+    f = c_t max(a s + b, 0)^2, or ``thr_mdl_fac`` f = f_max ((1 - fac) s + fac s^2).
+
+    The rotor is stopped (f = 0) below ``stop_below`` and whenever its motor is (PWM below the
+    minimum, e.g. 900 us disarmed, or a NaN normalised command), whatever the curve gives there.
+    With ``voltage`` V_ref and a logged battery voltage V, the curve is compensated for the
+    battery: ``quadratic`` w = a s V / V_ref + b (a = C_b U_b in CopterSim's motor model, U_b the
+    battery voltage), ``thr_mdl_fac`` f scaled by (V / V_ref)^2; rows without a logged voltage
+    keep the uncompensated curve."""
 
     model: str
     c_t: float | None  # N s^2 (quadratic)
@@ -967,15 +974,23 @@ class ThrustModel:
     b: float | None  # rad/s (quadratic)
     fac: float | None  # thr_mdl_fac; None: the log's THR_MDL_FAC parameter
     f_max: float | None  # N (thr_mdl_fac); None: each rotor's airframe f_max
+    stop_below: float = 0.0  # throttle below which the rotor is stopped, in [0, 1)
+    voltage: float | None = None  # V: battery voltage the curve holds at; None: no compensation
 
 
 @dataclass(frozen=True)
 class EventRule:
-    """When k_hat makes a fault event (quadcap.replay.fault_events)."""
+    """Where the hover model holds and when a rotor's health makes a fault event
+    (quadcap.diagnosis; docs/method.md §9.5-9.7)."""
 
-    onset_below: float = 0.85
-    end_above: float = 0.92
-    min_duration: float = 1.0  # s
+    min_loss: float = 0.2  # smallest loss of thrust 1 - k an event reports
+    z: float = 3.0  # significance of the loss, standard deviations
+    attitude_limit: float = 60.0  # deg, |phi| or |theta| beyond: control lost
+    free_fall: float = 0.7  # g, vertical acceleration below -free_fall g: free fall
+    ground_force: float = 0.3  # weights, upward force beyond the commanded thrust: on the ground
+    regain: float = 2.0  # s inside every limit before the vehicle counts as under control
+    window: float = 0.5  # s, averaging of the vertical acceleration and force
+    calibration: float = 5.0  # s of the first hover that calibrate the thrust scale (0: off)
 
 
 @dataclass(frozen=True)
@@ -999,7 +1014,10 @@ THRUST = Table(
     "thrust",
     "Thrust from the throttle s in [0, 1] (s = (PWM - min) / (max - min) clipped, or the "
     "normalised `actuator_motors` command). `quadratic`: f = c_t max(a s + b, 0)^2 (rotor speed "
-    "a s + b floored at 0); `thr_mdl_fac`: PX4's f = f_max ((1 - fac) s + fac s^2).",
+    "a s + b floored at 0); `thr_mdl_fac`: PX4's f = f_max ((1 - fac) s + fac s^2). f = 0 below "
+    "`stop_below` and while the motor is stopped (PWM below min, NaN normalised command). With "
+    "`voltage` and the log's `battery_status`, the curve follows the battery voltage V: "
+    "`quadratic` w = a s V / voltage + b, `thr_mdl_fac` f times (V / voltage)^2.",
     (
         Key("model", "choice", "thr_mdl_fac", "thrust model", choices=THRUST_MODELS),
         Key("c_t", "number", None, "quadratic: thrust coefficient", "N s^2"),
@@ -1020,6 +1038,23 @@ THRUST = Table(
             "N",
             positive=True,
         ),
+        Key(
+            "stop_below",
+            "number",
+            0.0,
+            "dead band: below this throttle the rotor is stopped (f = 0)",
+            "1",
+            minimum=0.0,
+            below=1.0,
+        ),
+        Key(
+            "voltage",
+            "number",
+            None,
+            "battery voltage at which the curve holds (none: no battery compensation)",
+            "V",
+            positive=True,
+        ),
     ),
 )
 PWM = Table(
@@ -1032,36 +1067,70 @@ PWM = Table(
             "from_log",
             "any",
             True,
-            "use the log's PWM_MAIN_MIN/MAX parameters (per output, then global) when present",
+            "use the log's PWM_MAIN_MIN/MAX parameters when present: per output and per bound, "
+            "PWM_MAIN_MIN<n> (-1: unset), then PWM_MAIN_MIN, then PWM_MIN, then this section",
             type_text="true | false",
         ),
     ),
 )
 EVENTS = Table(
     "events",
-    "Fault events from k_hat: one starts when k_hat_i has stayed below `onset_below` for "
-    "`min_duration` and ends when it has stayed above `end_above` for `min_duration` "
-    "(docs/method.md §9.5).",
+    "Fault diagnosis (docs/method.md §9.5-9.7): where the hover model holds, the thrust scale of "
+    "the first hover, and the event rule: a row is faulty when the loss 1 - k exceeds `min_loss` "
+    "and `z` standard deviations (the estimate's own and the log's healthy scatter).",
     (
         Key(
-            "onset_below",
+            "min_loss",
             "number",
-            0.85,
-            "k_hat below this starts an event",
+            0.2,
+            "smallest loss of thrust 1 - k_hat an event reports",
             "1",
-            minimum=0.0,
+            positive=True,
+            below=1.0,
+        ),
+        Key("z", "number", 3.0, "significance of the loss", "standard deviations", positive=True),
+        Key(
+            "attitude_limit",
+            "number",
+            60.0,
+            "roll or pitch beyond this: control lost",
+            "deg",
+            positive=True,
+            maximum=90.0,
+        ),
+        Key(
+            "free_fall",
+            "number",
+            0.7,
+            "vertical acceleration below -free_fall g: free fall",
+            "g",
+            positive=True,
             maximum=1.0,
         ),
         Key(
-            "end_above",
+            "ground_force",
             "number",
-            0.92,
-            "k_hat above this ends it (>= onset_below)",
-            "1",
-            minimum=0.0,
-            maximum=1.0,
+            0.3,
+            "upward force beyond the commanded thrust: on the ground",
+            "weights",
+            positive=True,
         ),
-        Key("min_duration", "number", 1.0, "debounce of both edges", "s", minimum=0.0),
+        Key(
+            "regain", "number", 2.0, "time inside every limit to count as under control", "s",
+            minimum=0.0,
+        ),
+        Key(
+            "window", "number", 0.5, "averaging of the vertical acceleration and force", "s",
+            positive=True,
+        ),
+        Key(
+            "calibration",
+            "number",
+            5.0,
+            "seconds of the first hover that calibrate the thrust scale (0: off)",
+            "s",
+            minimum=0.0,
+        ),
     ),
 )
 LOG = Table(
@@ -1124,11 +1193,6 @@ def parse_log(data: Any, rotors: int) -> LogSettings:
             if t[name] is None:
                 raise ConfigError(f"log.thrust.{name}: missing (required by the quadratic model)")
     e = v["events"]
-    if e["end_above"] < e["onset_below"]:
-        raise ConfigError(
-            f"log.events.end_above: expected a number >= onset_below ({e['onset_below']:g}), "
-            f"got {e['end_above']}"
-        )
     return LogSettings(
         motors=tuple(int(m) for m in motors),
         commands=v["commands"],
@@ -1136,8 +1200,8 @@ def parse_log(data: Any, rotors: int) -> LogSettings:
         pwm_min=pwm["min"],
         pwm_max=pwm["max"],
         pwm_from_log=pwm["from_log"],
-        thrust=ThrustModel(t["model"], t["c_t"], t["a"], t["b"], t["fac"], t["f_max"]),
-        events=EventRule(e["onset_below"], e["end_above"], e["min_duration"]),
+        thrust=ThrustModel(**{k.name: t[k.name] for k in THRUST.keys}),  # keys = its fields
+        events=EventRule(**{k.name: e[k.name] for k in EVENTS.keys}),
     )
 
 

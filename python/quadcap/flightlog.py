@@ -11,6 +11,11 @@ earliest last sample of the topics used, inside the flight window. States are in
 linearly (yaw unwrapped first, so a pass through +-pi is no jump; EKF2's heading resets are
 taken out with the logged reset deltas); motor commands are held from one logged sample to the
 next (zero-order hold), as the motors held them; nothing is extrapolated past either end.
+
+Beside the states, what the log holds for the assessment's reference and diagnosis, NaN on the
+clock where the log has none: the controller's set-points in the state order (held, as PX4's
+controllers hold them), the hover-thrust estimate (held), the battery voltage (held) and the
+accelerometer's specific force (interpolated, a measurement like the states).
 """
 
 from __future__ import annotations
@@ -33,19 +38,29 @@ from quadcap.schema import ConfigError
 ATTITUDE = "vehicle_attitude"
 POSITION = "vehicle_local_position"
 LAND = "vehicle_land_detected"
-TOPICS = (ATTITUDE, POSITION, LAND, *RATE_TOPICS, *COMMAND_TOPICS)
+ATTITUDE_SETPOINT = "vehicle_attitude_setpoint"
+RATES_SETPOINT = "vehicle_rates_setpoint"
+POSITION_SETPOINT = "vehicle_local_position_setpoint"
+HOVER_THRUST = "hover_thrust_estimate"
+BATTERY = "battery_status"
+ACCELEROMETER = "sensor_combined"  # accelerometer_m_s2, body FRD (also a rate topic)
+# Optional topics: without them the matching FlightLog arrays are NaN.
+EXTRA_TOPICS = (ATTITUDE_SETPOINT, RATES_SETPOINT, POSITION_SETPOINT, HOVER_THRUST, BATTERY)
+TOPICS = (ATTITUDE, POSITION, LAND, *RATE_TOPICS, *COMMAND_TOPICS, *EXTRA_TOPICS)
 RATE_FIELDS = {"vehicle_angular_velocity": "xyz", "sensor_combined": "gyro_rad"}
 COMMAND_FIELDS = {"actuator_motors": "control", "actuator_outputs": "output"}
 # A motor output counts as driven when it takes more than this many distinct values in the
 # flight window: the attitude controller modulates a motor's command continually, while unused
 # and servo outputs sit at their disarmed, trim or failsafe values (900, 1500, 0 ...).
 DRIVEN_VALUES = 10
-# PWM limit parameters, first match wins: per output (PX4 1.13+), then the older global ones.
+# PWM limit parameters, per bound the first one set wins: per output (PX4 1.12+; -1 there means
+# unset, use the global value), then the older global ones; none set: the config's log.pwm.
 PWM_PARAMETERS = (
     ("PWM_MAIN_MIN{n}", "PWM_MAIN_MAX{n}"),
     ("PWM_MAIN_MIN", "PWM_MAIN_MAX"),
     ("PWM_MIN", "PWM_MAX"),
 )
+RELATIVE_TIMESTAMP_INVALID = 0x7FFFFFFF  # sensor_combined: no accelerometer sample in this row
 _CSV_NAME = re.compile(
     r"^(?P<log>.+?)_(?P<topic>" + "|".join(TOPICS) + r")_(?P<instance>\d+)\.csv$"
 )
@@ -76,6 +91,10 @@ class FlightLog:
     window: tuple[float, float]  # the clock's span: flight window and topic overlap, s
     window_source: str  # "vehicle_land_detected", "arguments" or a mix
     identity: dict[str, Any]
+    voltage: np.ndarray  # N battery voltage, V (NaN: not logged)
+    reference: np.ndarray  # N x 8 set-points in the state order of x (NaN: none logged)
+    hover_thrust: np.ndarray  # N PX4's hover-thrust estimate, normalised (NaN: none valid)
+    specific_force: np.ndarray  # N x 3 accelerometer, m/s^2, body FRD (NaN: not logged)
     thrust_info: dict[str, Any] = field(default_factory=dict)  # limits, fac and their sources
 
 
@@ -99,6 +118,20 @@ def _start_time(text: str) -> str | None:
         return None
 
 
+def release_name(value: Any) -> str | None:
+    """PX4's ver_sw_release (bytes major, minor, patch, type) as "v1.12.3", the type added
+    unless it is a release (255): "(RC)" from 192, "(beta)" from 128, "(alpha)" from 64, else
+    "(dev)", MAVLink's FIRMWARE_VERSION_TYPE ranges. pyulog's get_version_info_str gives None
+    for a dev build (a commit after a tag, as in the RflyMAD logs); quadcap names it. None when
+    the field is absent or 0."""
+    if not isinstance(value, int) or isinstance(value, bool) or not 0 < value < 2**32:
+        return None
+    major, minor, patch, kind = ((value >> shift) & 0xFF for shift in (24, 16, 8, 0))
+    tags = ((255, ""), (192, " (RC)"), (128, " (beta)"), (64, " (alpha)"), (0, " (dev)"))
+    tag = next(t for floor, t in tags if kind >= floor)
+    return f"v{major}.{minor}.{patch}{tag}"
+
+
 def read_ulog(path: Path) -> RawLog:
     try:
         ulog = _quiet(ULog, str(path), list(TOPICS), True)
@@ -115,7 +148,7 @@ def read_ulog(path: Path) -> RawLog:
         "format": "ulog",
         "sys_name": info.get("sys_name"),
         "ver_sw": info.get("ver_sw"),
-        "ver_sw_release": _quiet(ulog.get_version_info_str),
+        "ver_sw_release": release_name(info.get("ver_sw_release")),
         "start_time": _start_time(path.name) or _start_time(str(path.parent)),
         "start_timestamp_us": int(ulog.start_timestamp),
         "truncated": bool(ulog.file_corruption),
@@ -301,18 +334,133 @@ def flight_window(log: RawLog) -> tuple[float, float]:
     return float(t[idx[0]]), float(t[last + 1]) if last + 1 < len(t) else math.inf
 
 
+# ---------------------------------------------------------------- optional topics
+
+
+def _hold(time: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Zero-order hold on `time`: the last sample at or before each tick, NaN before the first."""
+    idx = np.searchsorted(t, time, side="right") - 1
+    out = np.array(values[np.maximum(idx, 0)], dtype=float)
+    out[idx < 0] = np.nan
+    return out
+
+
+def _interpolated(time: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Linear interpolation on `time`, NaN outside the samples' span."""
+    out = np.column_stack([np.interp(time, t, v) for v in values.T])
+    out[(time < t[0]) | (time > t[-1])] = np.nan
+    return out
+
+
+def _optional(log: RawLog, topic: str, names: list[str]) -> tuple[np.ndarray, ...] | None:
+    """(t, samples x fields) of an optional topic, or None when it or a field is not logged."""
+    columns = log.topics.get((topic, 0))
+    if columns is None or any(n not in columns for n in names):
+        return None
+    return _ordered(_sample_time(columns), np.column_stack([columns[n] for n in names]))
+
+
+def attitude_setpoint(log: RawLog) -> tuple[np.ndarray, ...] | None:
+    """(t, ZYX Euler angles) of vehicle_attitude_setpoint: q_d, or roll/pitch/yaw_body in logs
+    before q_d; rows without a unit quaternion are NaN."""
+    samples = _optional(log, ATTITUDE_SETPOINT, [f"q_d[{i}]" for i in range(4)])
+    if samples is None:
+        return _optional(log, ATTITUDE_SETPOINT, ["roll_body", "pitch_body", "yaw_body"])
+    t, q = samples
+    unit = np.all(np.isfinite(q), axis=1) & (np.linalg.norm(np.nan_to_num(q), axis=1) > 0.5)
+    angles = np.full((len(t), 3), np.nan)
+    angles[unit] = euler_from_quaternion(q[unit])
+    return t, angles
+
+
+def setpoints(log: RawLog, time: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """N x 8 set-points in the state order on `time`, held; the yaw set-point on the 2 pi
+    branch nearest the measured (unwrapped) yaw `psi`, h = -z and v_h = -vz."""
+    ref = np.full((len(time), 8), np.nan)
+    angles = attitude_setpoint(log)
+    if angles is not None:
+        ref[:, :3] = _hold(time, *angles)
+        ref[:, 2] += 2 * np.pi * np.round((psi - ref[:, 2]) / (2 * np.pi))
+    rates = _optional(log, RATES_SETPOINT, ["roll", "pitch", "yaw"])
+    if rates is not None:
+        ref[:, 4:7] = _hold(time, *rates)
+    vertical_sp = _optional(log, POSITION_SETPOINT, ["z", "vz"])
+    if vertical_sp is not None:
+        ref[:, [3, 7]] = -_hold(time, *vertical_sp)
+    return ref
+
+
+def hover_thrust(log: RawLog, time: np.ndarray) -> np.ndarray:
+    """PX4's hover-thrust estimate (normalised thrust), held; NaN where it is not valid."""
+    estimate = _optional(log, HOVER_THRUST, ["hover_thrust"])
+    if estimate is None:
+        return np.full(len(time), np.nan)
+    t, value = estimate
+    valid = _optional(log, HOVER_THRUST, ["valid"])
+    if valid is not None:
+        value = np.where(valid[1] != 0, value, np.nan)
+    return _hold(time, t, value)[:, 0]
+
+
+def battery_voltage(log: RawLog, time: np.ndarray) -> tuple[np.ndarray, str | None]:
+    """(battery voltage on `time`, held; its field): voltage_filtered_v, else voltage_v;
+    readings <= 0 (no battery measured) are NaN."""
+    for name in ("voltage_filtered_v", "voltage_v"):
+        reading = _optional(log, BATTERY, [name])
+        if reading is not None:
+            t, v = reading
+            v = np.where(v > 0, v, np.nan)
+            return _hold(time, t, v)[:, 0], f"{BATTERY}.{name}"
+    return np.full(len(time), np.nan), None
+
+
+def specific_force(log: RawLog, time: np.ndarray) -> np.ndarray:
+    """N x 3 accelerometer_m_s2 of sensor_combined (body FRD, m/s^2), interpolated, at its own
+    sample time (timestamp + accelerometer_timestamp_relative when logged and valid)."""
+    columns = log.topics.get((ACCELEROMETER, 0))
+    names = [f"accelerometer_m_s2[{i}]" for i in range(3)]
+    if columns is None or any(n not in columns for n in names):
+        return np.full((len(time), 3), np.nan)
+    t = columns["timestamp"].astype(float)
+    relative = columns.get("accelerometer_timestamp_relative")
+    keep = np.ones(len(t), dtype=bool)
+    if relative is not None:
+        keep = relative != RELATIVE_TIMESTAMP_INVALID
+        t = t + np.where(keep, relative, 0.0)
+    t, f = _ordered(t[keep] * 1e-6, np.column_stack([columns[n] for n in names])[keep])
+    if len(t) == 0:
+        return np.full((len(time), 3), np.nan)
+    return _interpolated(time, t, f)
+
+
+# ---------------------------------------------------------------- thrust
+
+
+def _pwm_parameter(log: RawLog, names: tuple[str, ...], output: int) -> str | None:
+    """The first of `names` (formatted for 1-based output n) the log sets; -1 is PX4's unset."""
+    for name in names:
+        key = name.format(n=output)
+        if key in log.parameters and log.parameters[key] != -1:
+            return key
+    return None
+
+
 def _pwm_limits(log: RawLog, settings: LogSettings, outputs: int) -> tuple[np.ndarray, ...]:
+    """Per output (j = 0 ..) its PWM min and max, each bound from the first PWM_PARAMETERS
+    entry set in the log, else from log.pwm; and the source of each output's pair."""
     lo = np.full(outputs, settings.pwm_min)
     hi = np.full(outputs, settings.pwm_max)
     source = ["config"] * outputs
     if settings.pwm_from_log:
         for j in range(outputs):
-            for low, high in PWM_PARAMETERS:
-                a, b = low.format(n=j + 1), high.format(n=j + 1)
-                if a in log.parameters and b in log.parameters:
-                    lo[j], hi[j] = log.parameters[a], log.parameters[b]
-                    source[j] = f"log parameters {a}, {b}"
-                    break
+            a = _pwm_parameter(log, tuple(low for low, _ in PWM_PARAMETERS), j + 1)
+            b = _pwm_parameter(log, tuple(high for _, high in PWM_PARAMETERS), j + 1)
+            lo[j] = log.parameters[a] if a else lo[j]
+            hi[j] = log.parameters[b] if b else hi[j]
+            if a and b:
+                source[j] = f"log parameters {a}, {b}"
+            elif a or b:
+                source[j] = f"log parameter {a or b}, config {'max' if a else 'min'}"
     bad = np.flatnonzero(~(hi > lo))
     if bad.size:
         j = int(bad[0])
@@ -323,13 +471,22 @@ def _pwm_limits(log: RawLog, settings: LogSettings, outputs: int) -> tuple[np.nd
     return lo, hi, np.array(source, dtype=object)
 
 
-def thrust(model: ThrustModel, s: np.ndarray, f_max: np.ndarray, fac: float) -> np.ndarray:
-    """Thrust (N) at throttle s (rows: samples, columns: rotors with airframe f_max)."""
+def thrust(
+    model: ThrustModel,
+    s: np.ndarray,
+    f_max: np.ndarray,
+    fac: float,
+    ratio: np.ndarray | float = 1.0,
+) -> np.ndarray:
+    """Thrust (N) at throttle s (rows: samples, columns: rotors with airframe f_max); `ratio`
+    is V / V_ref of each row (1: uncompensated); 0 below the model's stop_below."""
     if model.model == "quadratic":
         assert model.c_t is not None and model.a is not None and model.b is not None
-        return model.c_t * np.maximum(model.a * s + model.b, 0.0) ** 2
-    top = f_max if model.f_max is None else np.full_like(f_max, model.f_max)
-    return top * ((1.0 - fac) * s + fac * s**2)
+        f = model.c_t * np.maximum(model.a * s * ratio + model.b, 0.0) ** 2
+    else:
+        top = f_max if model.f_max is None else np.full_like(f_max, model.f_max)
+        f = top * ((1.0 - fac) * s + fac * s**2) * np.square(ratio)
+    return np.where(s < model.stop_below, 0.0, f)
 
 
 def check_thrust_model(model: ThrustModel, f_max: np.ndarray, fac: float, where: str) -> None:
@@ -419,22 +576,17 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
         lo_r, hi_r = np.empty(m), np.empty(m)
         lo_r[order], hi_r[order] = lo, hi
         throttle = np.clip((command - lo_r) / (hi_r - lo_r), 0.0, 1.0)
+        stopped = ~(command >= lo_r)  # below the minimum PWM (disarmed) or not a number
         info.update(pwm_min=lo_r.tolist(), pwm_max=hi_r.tolist(), pwm_source=sorted(set(source)))
     else:
-        throttle = np.clip(np.nan_to_num(command, nan=0.0), 0.0, 1.0)  # NaN: motor stopped
-    fac = 0.0
-    if settings.thrust.model == "thr_mdl_fac":
-        if settings.thrust.fac is not None:
-            fac, info["fac_source"] = settings.thrust.fac, "config"
-        elif "THR_MDL_FAC" in log.parameters:
-            fac, info["fac_source"] = log.parameters["THR_MDL_FAC"], "log parameter THR_MDL_FAC"
-        else:
-            raise ConfigError(
-                f"log.thrust.fac: not given, and {log.path} has no THR_MDL_FAC parameter"
-            )
-        info["fac"] = fac
+        stopped = np.isnan(command)  # PX4 logs a stopped motor as NaN
+        throttle = np.clip(np.nan_to_num(command, nan=0.0), 0.0, 1.0)
+    fac = _fac(log, settings.thrust, info)
     check_thrust_model(settings.thrust, f_max, fac, "log.thrust")
-    f = thrust(settings.thrust, throttle, np.asarray(f_max)[None, :], fac)
+    voltage, ratio = _compensation(log, settings.thrust, time, info)
+    f = thrust(settings.thrust, throttle, np.asarray(f_max)[None, :], fac, ratio)
+    f[stopped] = 0.0
+    info["stop_below"] = settings.thrust.stop_below
     return FlightLog(
         time=time,
         dt=dt,
@@ -446,8 +598,43 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
         window=(float(first), float(last)),
         window_source=window_source,
         identity=log.identity,
+        voltage=voltage,
+        reference=setpoints(log, time, x[:, 2]),
+        hover_thrust=hover_thrust(log, time),
+        specific_force=specific_force(log, time),
         thrust_info=info,
     )
+
+
+def _fac(log: RawLog, model: ThrustModel, info: dict[str, Any]) -> float:
+    """THR_MDL_FAC of the thr_mdl_fac model (the config's, else the log's); 0 otherwise."""
+    if model.model != "thr_mdl_fac":
+        return 0.0
+    if model.fac is not None:
+        fac, info["fac_source"] = model.fac, "config"
+    elif "THR_MDL_FAC" in log.parameters:
+        fac, info["fac_source"] = log.parameters["THR_MDL_FAC"], "log parameter THR_MDL_FAC"
+    else:
+        raise ConfigError(f"log.thrust.fac: not given, and {log.path} has no THR_MDL_FAC parameter")
+    info["fac"] = fac
+    return fac
+
+
+def _compensation(
+    log: RawLog, model: ThrustModel, time: np.ndarray, info: dict[str, Any]
+) -> tuple[np.ndarray, np.ndarray | float]:
+    """(the battery voltage on the clock, V / V_ref per row as a column or 1.0): compensated
+    only when log.thrust.voltage is given and the log has a voltage; rows without one keep
+    the uncompensated curve (ratio 1)."""
+    voltage, source = battery_voltage(log, time)
+    known = np.isfinite(voltage)
+    applied = model.voltage is not None and bool(known.any())
+    info.update(voltage_ref=model.voltage, voltage_applied=applied, voltage_source=source)
+    if not applied:
+        return voltage, 1.0
+    assert model.voltage is not None
+    info["voltage_rows"] = int(known.sum())
+    return voltage, np.where(known, voltage / model.voltage, 1.0)[:, None]
 
 
 def read_flight_log(path: str | Path, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
