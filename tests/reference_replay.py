@@ -1,46 +1,125 @@
 """NumPy reference of the replay loop (the C++ `run_replay`), built from the parts of the
 reference simulation loop (tests/reference_loop.py): the same EKF, k_hat and rho_hat/P steps,
-driven by measured states and thrust commands instead of a simulated truth."""
+driven by measured states and thrust commands instead of a simulated truth; then the
+Rauch-Tung-Striebel smoother over the filter's steps, k_hat and P at the smoothed estimate, and
+the standard deviation of k_hat from the covariance of d."""
 
 from __future__ import annotations
 
 import numpy as np
 from quadcap.replay import per_step_tuning
 from quadcap.scenario import Plan
-from reference_loop import Reference
+from reference_loop import Reference, jacobian
+
+KEYS = ("x_hat", "d_hat", "k_hat", "k_std", "P", "rho_fit", "rho_exact")
+
+
+def transition(ref: Reference, xa: np.ndarray, u_c: np.ndarray, dt: float) -> np.ndarray:
+    """The EKF's transition Jacobian F = I + dt G at (xa, u_c) (as in ekf_predict)."""
+    x, d = xa[:8], xa[8:]
+    f = np.eye(12)
+    f[:8, :8] += dt * jacobian(x, u_c - d, ref.mass, ref.inertia)
+    jx, jy, jz = ref.inertia
+    f[4, 9], f[5, 10], f[6, 11] = -dt / jx, -dt / jy, -dt / jz
+    f[7, 8] = -dt * np.cos(x[0]) * np.cos(x[1]) / ref.mass
+    return f
+
+
+def rts(ref: Reference, xs: np.ndarray, ps: np.ndarray, u_c: np.ndarray, dt: float):
+    """Smoothed means and covariances from the filter's posteriors xs (N x 12), ps (N x 12 x
+    12) and the commands u_c (N x 4, row i held from t_i)."""
+    xs, ps = xs.copy(), ps.copy()
+    for i in range(len(xs) - 2, -1, -1):
+        x_p, p_p = ref.ekf_predict(xs[i], ps[i], u_c[i], dt)
+        f = transition(ref, xs[i], u_c[i], dt)
+        c = ps[i] @ f.T @ np.linalg.inv(p_p)
+        xs[i] = xs[i] + c @ (xs[i + 1] - x_p)
+        p = ps[i] + c @ (ps[i + 1] - p_p) @ c.T
+        ps[i] = 0.5 * (p + p.T)
+    return xs, ps
+
+
+def k_std(ref: Reference, p_dd: np.ndarray, f_c: np.ndarray) -> np.ndarray:
+    """sqrt(diag(M P_dd M^T)) of the health fit linearised at its solution: M = diag(1/f_c)
+    B_f^-1 (four rotors), else (A^T A + w^2 I)^-1 A^T with A = B_f diag(f_c) over the rotors
+    the guard does not hold; held rotors NaN."""
+    free = f_c > ref.guard_fraction * ref.f_max
+    out = np.full(ref.m, np.nan)
+    if ref.separable:
+        m = np.linalg.inv(ref.bf) / f_c[:, None]
+    else:
+        a = ref.bf[:, free] * f_c[free]
+        m = np.linalg.solve(a.T @ a + ref.tie_break**2 * np.eye(free.sum()), a.T)
+        m_full = np.full((ref.m, 4), np.nan)
+        m_full[free] = m
+        m = m_full
+    cov = m @ p_dd @ m.T
+    out[free] = np.sqrt(np.diag(cov)[free])
+    return out
 
 
 def replay_reference(
-    plan: Plan, measured: np.ndarray, thrust: np.ndarray, dt: float, margin=None
+    plan: Plan,
+    measured: np.ndarray,
+    thrust: np.ndarray,
+    dt: float,
+    margin=None,
+    reference: np.ndarray | None = None,
+    smooth: bool = False,
 ) -> dict[str, np.ndarray]:
+    """The causal series by KEYS, the innovations and their variances, the filter's posterior
+    covariances `cov`; with `smooth`, the same KEYS with the suffix `_smooth`."""
     ref = Reference(plan.config.airframe, plan, margin)
     q, r_d = per_step_tuning(plan.config, dt)
     ref.qd = np.concatenate([np.zeros(4), q, r_d])
+    n = len(measured)
+
+    def assess(xa, k_hat, i):
+        x_ref = np.zeros(8)
+        x_ref[[2, 3, 7]] = xa[[2, 3, 7]]  # level flight along the estimated vertical path
+        if reference is not None:
+            given = np.isfinite(reference[i])
+            x_ref[given] = reference[i][given]
+        ref.x_ref = x_ref
+        return ref.assess(xa, k_hat)
+
     xa = np.concatenate([measured[0], np.zeros(4)])
     p = ref.p0.copy()
     k_hat = np.ones(ref.m)
-
-    def assess(xa, k_hat):
-        ref.x_ref = np.zeros(8)
-        ref.x_ref[[2, 3, 7]] = xa[[2, 3, 7]]  # level flight along the estimated vertical path
-        return ref.assess(xa, k_hat)
-
-    cap, rho_fit, rho_exact = assess(xa, k_hat)
-    rec: dict[str, list] = {k: [] for k in ("x_hat", "d_hat", "k_hat", "P", "rho_fit", "rho_exact")}
-    for i in range(len(measured)):
-        for key, v in (
-            ("x_hat", xa[:8]),
-            ("d_hat", xa[8:]),
-            ("k_hat", k_hat),
-            ("P", cap),
-            ("rho_fit", rho_fit),
-            ("rho_exact", rho_exact),
-        ):
+    cap, rho_fit, rho_exact = assess(xa, k_hat, 0)
+    std = np.full(ref.m, np.nan)
+    rec: dict[str, list] = {k: [] for k in KEYS}
+    innovation = np.full((n, 8), np.nan)
+    variance = np.full((n, 8), np.nan)
+    covs = []
+    for i in range(n):
+        for key, v in zip(KEYS, (xa[:8], xa[8:], k_hat, std, cap, rho_fit, rho_exact), strict=True):
             rec[key].append(np.copy(v))
-        if i + 1 == len(measured):
+        covs.append(p)
+        if i + 1 == n:
             break
         xa, p = ref.ekf_predict(xa, p, ref.bf @ thrust[i], dt)
+        innovation[i + 1] = measured[i + 1] - xa[:8]
+        variance[i + 1] = np.diag(p)[:8] + ref.r
         xa, p = ref.ekf_update(xa, p, measured[i + 1])
         k_hat = ref.rotor_health(k_hat, xa[8:], thrust[i])
-        cap, rho_fit, rho_exact = assess(xa, k_hat)
-    return {k: np.array(v) for k, v in rec.items()}
+        std = k_std(ref, p[8:, 8:], thrust[i])
+        cap, rho_fit, rho_exact = assess(xa, k_hat, i + 1)
+    out = {k: np.array(v) for k, v in rec.items()}
+    out["innovation"], out["innovation_variance"] = innovation, variance
+    out["cov"] = np.array(covs)
+    if not smooth:
+        return out
+    u_c = thrust @ ref.bf.T
+    xs, ps = rts(ref, np.hstack([out["x_hat"], out["d_hat"]]), out["cov"], u_c, dt)
+    smoothed: dict[str, list] = {k: [] for k in KEYS}
+    k_hat = np.ones(ref.m)
+    for i in range(n):
+        f_c = thrust[max(i - 1, 0)]  # the command k at t_i is fitted with (row 0: its own)
+        k_hat = ref.rotor_health(k_hat, xs[i, 8:], f_c)
+        values = (xs[i, :8], xs[i, 8:], k_hat, k_std(ref, ps[i, 8:, 8:], f_c))
+        for key, v in zip(KEYS, (*values, *assess(xs[i], k_hat, i)), strict=True):
+            smoothed[key].append(np.copy(v))
+    out.update({f"{k}_smooth": np.array(v) for k, v in smoothed.items()})
+    out["cov_smooth"] = ps
+    return out

@@ -5,6 +5,8 @@
 
 #include "quadcap/replay.hpp"
 
+#include <optional>
+
 namespace py = pybind11;
 using namespace quadcap;
 
@@ -22,6 +24,8 @@ void bind_replay(py::module_& m) {
         .def_readwrite("fit", &ReplaySpec::fit)
         .def_readwrite("epsilon", &ReplaySpec::epsilon)
         .def_readwrite("capability_from_exact", &ReplaySpec::capability_from_exact)
+        .def_readwrite("smooth", &ReplaySpec::smooth,
+                       "Also the fixed-interval smoothed estimate (False: those series are empty)")
         .def_property(
             "margin",
             [](const ReplaySpec& s) { return std::const_pointer_cast<FacetTable>(s.margin); },
@@ -32,17 +36,29 @@ void bind_replay(py::module_& m) {
         .def_readonly("x_hat", &ReplayResult::x_hat)
         .def_readonly("d_hat", &ReplayResult::d_hat)
         .def_readonly("k_hat", &ReplayResult::k_hat)
+        .def_readonly("k_std", &ReplayResult::k_std)
         .def_readonly("capability", &ReplayResult::capability)
         .def_readonly("rho_fit", &ReplayResult::rho_fit)
         .def_readonly("rho_exact", &ReplayResult::rho_exact)
+        .def_readonly("innovation", &ReplayResult::innovation)
+        .def_readonly("innovation_variance", &ReplayResult::innovation_variance)
+        .def_readonly("x_smooth", &ReplayResult::x_smooth)
+        .def_readonly("d_smooth", &ReplayResult::d_smooth)
+        .def_readonly("k_smooth", &ReplayResult::k_smooth)
+        .def_readonly("k_std_smooth", &ReplayResult::k_std_smooth)
+        .def_readonly("capability_smooth", &ReplayResult::capability_smooth)
+        .def_readonly("rho_fit_smooth", &ReplayResult::rho_fit_smooth)
+        .def_readonly("rho_exact_smooth", &ReplayResult::rho_exact_smooth)
         .def_readonly("failure_time", &ReplayResult::failure_time);
     m.def(
         "run_replay",
         [](const ReplaySpec& spec, const Eigen::Ref<const Series>& measured,
-           const Eigen::Ref<const Series>& thrust) {
+           const Eigen::Ref<const Series>& thrust, const std::optional<Series>& reference) {
             py::gil_scoped_release release;
-            return run_replay(spec, measured, thrust);
+            return reference ? run_replay(spec, measured, thrust, *reference)
+                             : run_replay(spec, measured, thrust);
         },
-        py::arg("spec"), py::arg("measured"), py::arg("thrust"),
-        "The assessment driven by measured states (N x 8) and thrust commands (N x m, N).");
+        py::arg("spec"), py::arg("measured"), py::arg("thrust"), py::arg("reference") = py::none(),
+        "The assessment driven by measured states (N x 8) and thrust commands (N x m, N); "
+        "reference: N x 8 set-points of P (NaN: level flight along the estimate), or None.");
 }

@@ -34,36 +34,58 @@ constexpr std::array<std::array<int, 2>, kJacobianNonzeros> kPattern{{
     {4, 9}, {5, 10}, {6, 11}, {7, 8},        // -B(x): d_L, d_M, d_N, d_T
 }};
 
-}  // namespace
-
-void FaultEkf::predict(const Control& u_c) {
-    const State x = x_.head<8>();
-    const Control u = u_c - x_.tail<4>();  // u = u_c - d (paper eq. 13)
-    const StateJacobian a = state_jacobian(body_, x, u);
+// The nonzero entries of G at (x, u = u_c - d), in kPattern's order.
+std::array<double, kJacobianNonzeros> jacobian_entries(const RigidBody& body, const State& x,
+                                                       const Control& u) {
+    const StateJacobian a = state_jacobian(body, x, u);
     std::array<double, kJacobianNonzeros> g{};
     for (int n = 0; n < kJacobianNonzeros - 4; ++n) g[n] = a(kPattern[n][0], kPattern[n][1]);
-    g[21] = -1.0 / body_.inertia(0);
-    g[22] = -1.0 / body_.inertia(1);
-    g[23] = -1.0 / body_.inertia(2);
-    g[24] = -std::cos(x(0)) * std::cos(x(1)) / body_.mass;
+    g[21] = -1.0 / body.inertia(0);
+    g[22] = -1.0 / body.inertia(1);
+    g[23] = -1.0 / body.inertia(2);
+    g[24] = -std::cos(x(0)) * std::cos(x(1)) / body.mass;
+    return g;
+}
+
+}  // namespace
+
+void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Control& u_c,
+                     Augmented& x_prior, Covariance& p_prior) const {
+    const State x = x_in.head<8>();
+    const Control u = u_c - x_in.tail<4>();  // u = u_c - d (paper eq. 13)
+    const std::array<double, kJacobianNonzeros> g = jacobian_entries(body_, x, u);
 
     // F P F^T = M + dt M G^T with M = P + dt G P, and G P = (P G^T)^T as P is symmetric; the
     // sparse products work on contiguous columns.
     Covariance pg = Covariance::Zero();
-    for (int n = 0; n < kJacobianNonzeros; ++n) pg.col(kPattern[n][0]) += g[n] * p_.col(kPattern[n][1]);
-    const Covariance mm = p_ + dt_ * pg.transpose();
+    for (int n = 0; n < kJacobianNonzeros; ++n) pg.col(kPattern[n][0]) += g[n] * p_in.col(kPattern[n][1]);
+    const Covariance mm = p_in + dt_ * pg.transpose();
     Covariance mg = Covariance::Zero();
     for (int n = 0; n < kJacobianNonzeros; ++n) mg.col(kPattern[n][0]) += g[n] * mm.col(kPattern[n][1]);
-    p_ = mm + dt_ * mg;
-    p_.diagonal() += q_diag_;
+    p_prior = mm + dt_ * mg;
+    p_prior.diagonal() += q_diag_;
 
-    x_.head<8>() += dt_ * state_derivative(body_, x, u);
+    const State dx = state_derivative(body_, x, u);
+    x_prior = x_in;
+    x_prior.head<8>() += dt_ * dx;
 }
+
+Covariance FaultEkf::transition(const Augmented& x, const Control& u_c) const {
+    const std::array<double, kJacobianNonzeros> g =
+        jacobian_entries(body_, x.head<8>(), u_c - x.tail<4>());
+    Covariance f = Covariance::Identity();
+    for (int n = 0; n < kJacobianNonzeros; ++n) f(kPattern[n][0], kPattern[n][1]) += dt_ * g[n];
+    return f;
+}
+
+void FaultEkf::predict(const Control& u_c) { prior(x_, p_, u_c, x_, p_); }
 
 void FaultEkf::update(const Measurement& y) {
     // H = [I 0] and R diagonal: the eight measurements are independent scalars, and processing
     // them one after another gives the batch update of table 1 (lines 3-5) exactly, with no
     // matrix inverse: for state i, K = P e_i / (P_ii + R_i), X += K (y_i - x_i), P -= K P_i.
+    innovation_ = y - x_.head<8>();
+    innovation_variance_ = p_.diagonal().head<8>() + r_diag_;
     for (int i = 0; i < 8; ++i) {
         const Augmented column = p_.col(i);
         const double innovation_variance = column(i) + r_diag_(i);

@@ -18,8 +18,27 @@ void ReplaySpec::validate() const {
         throw std::invalid_argument("margin: P from the exact margin needs a facet table");
 }
 
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// The reference of P at row i: the given set-point where finite, level flight along the
+// estimate elsewhere (replay.hpp).
+State reference_at(const Eigen::Ref<const Series>& reference, Eigen::Index i, const State& x_hat) {
+    State x_ref = State::Zero();
+    x_ref.segment<2>(2) = x_hat.segment<2>(2);  // psi_hat, h_hat
+    x_ref(7) = x_hat(7);                        // v_h_hat
+    if (reference.rows() == 0) return x_ref;
+    for (int j = 0; j < 8; ++j)
+        if (std::isfinite(reference(i, j))) x_ref(j) = reference(i, j);
+    return x_ref;
+}
+
+}  // namespace
+
 ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& measured,
-                        const Eigen::Ref<const Series>& thrust) {
+                        const Eigen::Ref<const Series>& thrust,
+                        const Eigen::Ref<const Series>& reference) {
     spec.validate();
     const Eigen::Index n = measured.rows();
     const int m = spec.rotors();
@@ -28,6 +47,9 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     if (thrust.rows() != n || thrust.cols() != m)
         throw std::invalid_argument("thrust: expected " + std::to_string(n) + " x " +
                                     std::to_string(m) + " (rows of measured x rotors)");
+    if (reference.rows() != 0 && (reference.rows() != n || reference.cols() != 8))
+        throw std::invalid_argument("reference: expected " + std::to_string(n) +
+                                    " x 8 (rows of measured x states) or none");
     if (!measured.allFinite()) throw std::invalid_argument("measured: not finite");
     if (!thrust.allFinite()) throw std::invalid_argument("thrust: not finite");
 
@@ -35,26 +57,31 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     out.x_hat.resize(n, 8);
     out.d_hat.resize(n, 4);
     out.k_hat.resize(n, m);
+    out.k_std.resize(n, m);
     out.capability.resize(n);
     out.rho_fit.resize(n);
     out.rho_exact.resize(n);
+    out.innovation.resize(n, 8);
+    out.innovation_variance.resize(n, 8);
+    std::vector<FilterRecord> records(spec.smooth ? static_cast<std::size_t>(n) : 0);
 
     const Effectiveness bf = spec.B_f;
     FaultAssessment assessment(spec.body, bf, spec.f_max, spec.ekf, spec.dt, spec.guard_fraction,
                                spec.tie_break, spec.fit, spec.margin, spec.epsilon,
                                spec.capability_from_exact);
     assessment.reset(measured.row(0).transpose());
-    auto assess = [&]() {
-        State x_ref = State::Zero();
-        x_ref.segment<2>(2) = assessment.estimate().segment<2>(2);  // psi_hat, h_hat
-        x_ref(7) = assessment.estimate()(7);                        // v_h_hat
+    auto assess = [&](Eigen::Index row) {
         assessment.assess_margin();
-        assessment.assess_capability(x_ref);
+        assessment.assess_capability(
+            reference_at(reference, row, assessment.estimate().head<8>()));
     };
-    assess();
+    assess(0);
 
     RotorVector f_c(m);
     Eigen::Index rows = n;
+    out.k_std.row(0).setConstant(kNaN);  // k_hat = 1 is the start, not a fit
+    out.innovation.row(0).setConstant(kNaN);
+    out.innovation_variance.row(0).setConstant(kNaN);
     for (Eigen::Index i = 0; i < n; ++i) {
         if ((i & 1023) == 0) cancel::check(i == 0 ? 0 : 1024);
         out.x_hat.row(i) = assessment.estimate().head<8>().transpose();
@@ -65,21 +92,78 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
         out.rho_exact(i) = assessment.rho_exact();
         if (i + 1 == n) break;
         f_c = thrust.row(i).transpose();
+        if (spec.smooth) {
+            FilterRecord& r = records[static_cast<std::size_t>(i)];
+            r.estimate = assessment.estimate();
+            r.covariance = assessment.filter_model().covariance();
+            r.command = bf * f_c;
+        }
         if (!assessment.filter(f_c, measured.row(i + 1).transpose())) {
             out.failure_time = static_cast<double>(i + 1) * spec.dt;
             rows = i + 1;
             break;
         }
+        const FaultEkf& ekf = assessment.filter_model();
+        out.innovation.row(i + 1) = ekf.innovation().transpose();
+        out.innovation_variance.row(i + 1) = ekf.innovation_variance().transpose();
         assessment.estimate_health(f_c);
-        assess();
+        out.k_std.row(i + 1) = assessment.health_estimator()
+                                   .standard_deviation(ekf.covariance().bottomRightCorner<4, 4>(), f_c)
+                                   .transpose();
+        assess(i + 1);
+    }
+    if (spec.smooth && rows == n) {  // the last row's record (its command is not used)
+        FilterRecord& r = records[static_cast<std::size_t>(n - 1)];
+        r.estimate = assessment.estimate();
+        r.covariance = assessment.filter_model().covariance();
     }
     if (rows < n) {
         out.x_hat.conservativeResize(rows, Eigen::NoChange);
         out.d_hat.conservativeResize(rows, Eigen::NoChange);
         out.k_hat.conservativeResize(rows, Eigen::NoChange);
+        out.k_std.conservativeResize(rows, Eigen::NoChange);
         out.capability.conservativeResize(rows);
         out.rho_fit.conservativeResize(rows);
         out.rho_exact.conservativeResize(rows);
+        out.innovation.conservativeResize(rows, Eigen::NoChange);
+        out.innovation_variance.conservativeResize(rows, Eigen::NoChange);
+        records.resize(spec.smooth ? static_cast<std::size_t>(rows) : 0);
+    }
+
+    out.x_smooth.resize(spec.smooth ? rows : 0, 8);
+    out.d_smooth.resize(spec.smooth ? rows : 0, 4);
+    out.k_smooth.resize(spec.smooth ? rows : 0, m);
+    out.k_std_smooth.resize(spec.smooth ? rows : 0, m);
+    out.capability_smooth.resize(spec.smooth ? rows : 0);
+    out.rho_fit_smooth.resize(spec.smooth ? rows : 0);
+    out.rho_exact_smooth.resize(spec.smooth ? rows : 0);
+    if (!spec.smooth) return out;
+
+    smooth(assessment.filter_model(), records);
+    // The assessment at the smoothed estimate: a second FaultAssessment for its own k series
+    // (the fit's warm start and tie-break follow the smoothed d) and margin evaluator.
+    FaultAssessment smoothed(spec.body, bf, spec.f_max, spec.ekf, spec.dt, spec.guard_fraction,
+                             spec.tie_break, spec.fit, spec.margin, spec.epsilon,
+                             spec.capability_from_exact);
+    smoothed.reset(records[0].estimate.head<8>());
+    for (Eigen::Index j = 0; j < rows; ++j) {
+        if ((j & 1023) == 1023) cancel::check();
+        const FilterRecord& r = records[static_cast<std::size_t>(j)];
+        f_c = thrust.row(j == 0 ? 0 : j - 1).transpose();
+        const Control d = r.estimate.tail<4>();
+        const State x = r.estimate.head<8>();
+        smoothed.estimate_health(d, f_c);
+        smoothed.assess_margin();
+        smoothed.assess_capability(reference_at(reference, j, x), x);
+        out.x_smooth.row(j) = x.transpose();
+        out.d_smooth.row(j) = d.transpose();
+        out.k_smooth.row(j) = smoothed.rotor_health().transpose();
+        out.k_std_smooth.row(j) = smoothed.health_estimator()
+                                      .standard_deviation(r.covariance.bottomRightCorner<4, 4>(), f_c)
+                                      .transpose();
+        out.capability_smooth(j) = smoothed.capability();
+        out.rho_fit_smooth(j) = smoothed.rho_fit();
+        out.rho_exact_smooth(j) = smoothed.rho_exact();
     }
     return out;
 }

@@ -74,6 +74,38 @@ const RotorVector& RotorHealthEstimator::update(const Control& d, const RotorVec
     return k_;
 }
 
+RotorVector RotorHealthEstimator::standard_deviation(const Eigen::Matrix4d& p_dd,
+                                                    const RotorVector& f_c) const {
+    constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+    const int m = static_cast<int>(bf_.cols());
+    RotorVector k_std = RotorVector::Constant(m, kNaN);
+    if (separable_) {
+        for (int i = 0; i < 4; ++i) {
+            if (!(f_c(i) > guard_(i))) continue;
+            const Eigen::RowVector4d row = bf_inverse_.row(i) / f_c(i);  // row i of M
+            k_std(i) = std::sqrt(row * p_dd * row.transpose());
+        }
+        return k_std;
+    }
+    using Free = Eigen::Matrix<double, 4, Eigen::Dynamic, 0, 4, kLoopMaxRotors>;
+    using Normal = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kLoopMaxRotors,
+                                 kLoopMaxRotors>;
+    std::array<int, kLoopMaxRotors> free{};
+    int nf = 0;
+    for (int i = 0; i < m; ++i)
+        if (f_c(i) > guard_(i)) free[nf++] = i;
+    if (nf == 0) return k_std;
+    Free a(4, nf);
+    for (int j = 0; j < nf; ++j) a.col(j) = bf_.col(free[j]) * f_c(free[j]);
+    Normal normal = a.transpose() * a;
+    normal.diagonal().array() += tie_break_ * tie_break_;
+    const Eigen::Matrix<double, Eigen::Dynamic, 4, 0, kLoopMaxRotors, 4> gain =
+        normal.ldlt().solve(a.transpose());  // M, nf x 4
+    for (int j = 0; j < nf; ++j)
+        k_std(free[j]) = std::sqrt(gain.row(j) * p_dd * gain.row(j).transpose());
+    return k_std;
+}
+
 double RhoFit::operator()(double tau) const {
     const auto& c = coefficients;
     switch (family) {
@@ -166,13 +198,21 @@ void FaultAssessment::estimate_health(const RotorVector& f_c) {
     health_.update(ekf_.estimate().tail<4>(), f_c);
 }
 
+void FaultAssessment::estimate_health(const Control& d, const RotorVector& f_c) {
+    health_.update(d, f_c);
+}
+
 void FaultAssessment::assess_margin() {
     if (margin_) rho_exact_ = (*margin_)(health_.estimate());
 }
 
 void FaultAssessment::assess_capability(const State& x_ref) {
+    assess_capability(x_ref, ekf_.estimate().head<8>());
+}
+
+void FaultAssessment::assess_capability(const State& x_ref, const State& x_hat) {
     rho_fit_ = fit_.at(health_.estimate());
-    State error = ekf_.estimate().head<8>() - x_ref;
+    State error = x_hat - x_ref;
     error(2) = wrap_angle(error(2));
     const double rho = from_exact_ ? rho_exact_ : rho_fit_;
     const double radius = epsilon_ * rho;

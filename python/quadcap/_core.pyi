@@ -686,6 +686,14 @@ class ReplaySpec:
     def margin(self, arg1: FacetTable) -> None:
         ...
     @property
+    def smooth(self) -> bool:
+        """
+        Also the fixed-interval smoothed estimate (False: those series are empty)
+        """
+    @smooth.setter
+    def smooth(self, arg0: bool) -> None:
+        ...
+    @property
     def tie_break(self) -> float:
         ...
     @tie_break.setter
@@ -696,22 +704,52 @@ class ReplayResult:
     def capability(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         ...
     @property
+    def capability_smooth(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
     def d_hat(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def d_smooth(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         ...
     @property
     def failure_time(self) -> float:
         ...
     @property
+    def innovation(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def innovation_variance(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
     def k_hat(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def k_smooth(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def k_std(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def k_std_smooth(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         ...
     @property
     def rho_exact(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         ...
     @property
+    def rho_exact_smooth(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
     def rho_fit(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         ...
     @property
+    def rho_fit_smooth(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
     def x_hat(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def x_smooth(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         ...
 def acai(B_f: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], f_min: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], f_max: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], G: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> float:
     ...
@@ -751,9 +789,9 @@ def reset_cancel() -> None:
     """
 def rk4_step(body: RigidBody, x: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], u: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 1]"], dt: typing.SupportsFloat | typing.SupportsIndex) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"]:
     ...
-def run_replay(spec: ReplaySpec, measured: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], thrust: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> ReplayResult:
+def run_replay(spec: ReplaySpec, measured: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], thrust: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], reference: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None = None) -> ReplayResult:
     """
-    The assessment driven by measured states (N x 8) and thrust commands (N x m, N).
+    The assessment driven by measured states (N x 8) and thrust commands (N x m, N); reference: N x 8 set-points of P (NaN: level flight along the estimate), or None.
     """
 def run_trial(spec: EpsilonSpec, e0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"]) -> TrialOutcome:
     ...

@@ -38,6 +38,19 @@ public:
 
     const Augmented& estimate() const { return x_; }
     const Covariance& covariance() const { return p_; }
+    // Of the last update: y - x_prior (the prior's eight states) and diag(P_prior) + R.
+    const Measurement& innovation() const { return innovation_; }
+    const Measurement& innovation_variance() const { return innovation_variance_; }
+
+    // The prior of an estimate (x, P) over one step with u_c held, as predict() forms it; the
+    // outputs may alias the inputs. For a smoother that revisits the filter's steps.
+    void prior(const Augmented& x, const Covariance& p, const Control& u_c, Augmented& x_prior,
+               Covariance& p_prior) const;
+    // The transition Jacobian F = I + dt G at (x, u_c), dense (predict() uses its sparsity).
+    Covariance transition(const Augmented& x, const Control& u_c) const;
+    // Per-step process noise: the diagonal of Q (zero on the angles and h, then p, q, r, v_h,
+    // then R_d on d).
+    const Augmented& process_noise() const { return q_diag_; }
 
 private:
     RigidBody body_;
@@ -47,6 +60,8 @@ private:
     Augmented p0_diag_ = Augmented::Ones();
     Augmented x_ = Augmented::Zero();
     Covariance p_ = Covariance::Identity();
+    Measurement innovation_ = Measurement::Zero();
+    Measurement innovation_variance_ = Measurement::Zero();
 };
 
 }  // namespace quadcap

@@ -1,9 +1,12 @@
 // Replay of a recorded flight: the assessment of the simulation loop (the fault EKF, rotor
 // health k_hat, rho_hat and P; FaultAssessment in scenario.hpp) driven by measured states and
-// logged rotor thrust commands on one uniform clock instead of a simulated truth.
+// logged rotor thrust commands on one uniform clock instead of a simulated truth; then, as the
+// whole log is at hand, the same assessment at the fixed-interval smoothed estimate
+// (smoother.hpp).
 #pragma once
 
 #include "quadcap/scenario.hpp"
+#include "quadcap/smoother.hpp"
 
 #include <string>
 
@@ -21,14 +24,23 @@ struct ReplaySpec {
     double epsilon = 1.0;
     bool capability_from_exact = true;
     std::shared_ptr<const FacetTable> margin;  // may be null: rho_hat_exact is then NaN
+    bool smooth = true;  // false: no backward pass (the smoothed series are then empty)
 
     int rotors() const { return static_cast<int>(B_f.cols()); }
     void validate() const;  // std::invalid_argument naming the field
 };
 
 struct ReplayResult {
-    Series x_hat, d_hat, k_hat;  // one row per clock tick: the estimate at t_i
+    // The causal filter, one row per clock tick: the estimate at t_i from the rows up to t_i.
+    Series x_hat, d_hat, k_hat;
+    Series k_std;  // standard deviation of k_hat (RotorHealthEstimator); NaN: held or row 0
     Eigen::VectorXd capability, rho_fit, rho_exact;
+    // Of the update at t_i: measured y_i - x_i|i-1, and P_i|i-1 + R on the diagonal (row 0 NaN).
+    Series innovation, innovation_variance;
+    // The smoothed estimate at t_i from every row, and k, k_std, P, rho_hat there (the rows of
+    // the causal series; 0 rows when the spec asks for no smoothing).
+    Series x_smooth, d_smooth, k_smooth, k_std_smooth;
+    Eigen::VectorXd capability_smooth, rho_fit_smooth, rho_exact_smooth;
     // The EKF's estimate stopped being finite at this tick (the rows end there); NaN otherwise.
     double failure_time = std::numeric_limits<double>::quiet_NaN();
 };
@@ -36,12 +48,16 @@ struct ReplayResult {
 // measured: N x 8 states (phi, theta, psi unwrapped, h, p, q, r, v_h) at t_i = i dt; thrust:
 // N x m rotor thrust commands (N) applied from t_i to t_i+1. The filter starts at the first
 // measurement with d_hat = 0 and k_hat = 1; step i predicts with thrust row i and updates with
-// measured row i+1, as the simulation loop does. A flown mission has no fixed set-point (and
-// the logs carry no set-points PX4 is bound to log), so P is taken against level flight along
-// the estimated vertical path and heading, x_ref = [0, 0, psi_hat, h_hat, 0, 0, 0, v_h_hat]:
-// the margin to bring the attitude and body rates back to level. A climb or descent the
-// autopilot asked for is then not counted as an error; a height loss shows in k_hat and rho_hat.
+// measured row i+1, as the simulation loop does, and k_hat at t_i+1 is fitted with thrust row i.
+// The smoothed k at t_i is fitted in time order with the same command (row 0: thrust row 0).
+// reference: N x 8 set-points in the state order, or 0 rows. P is taken against it where it is
+// finite, and elsewhere (a NaN entry, or no reference) against level flight along the estimated
+// vertical path and heading, x_ref = [0, 0, psi_hat, h_hat, 0, 0, 0, v_h_hat]: the margin to
+// bring the attitude and body rates back to level, so that a climb or descent the autopilot
+// asked for is not counted as an error (a height loss shows in k_hat and rho_hat). The same
+// reference serves the causal and the smoothed P, each with its own estimate in the fallback.
 ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& measured,
-                        const Eigen::Ref<const Series>& thrust);
+                        const Eigen::Ref<const Series>& thrust,
+                        const Eigen::Ref<const Series>& reference = Series(0, 8));
 
 }  // namespace quadcap

@@ -50,6 +50,13 @@ public:
     const RotorVector& update(const Control& d, const RotorVector& f_c);
     const RotorVector& estimate() const { return k_; }
     bool separable() const { return separable_; }
+    // Standard deviation of k_hat from the covariance P_dd (4 x 4) of d, through the fit
+    // linearised at its solution: with A = B_f diag(f_c) over the rotors the guard does not
+    // hold, the fit is k = 1 - M d + (terms free of d), M = (A^T A + tie_break^2 I)^-1 A^T
+    // (separable: M = diag(1/f_c) B_f^-1), so Cov(k) = M P_dd M^T and k_std = sqrt(diag).
+    // The bounds [0, 1] are not part of the linearisation (the spread of the unclipped fit). A
+    // held rotor carries no information: NaN.
+    RotorVector standard_deviation(const Eigen::Matrix4d& p_dd, const RotorVector& f_c) const;
 
 private:
     Effectiveness bf_;
@@ -98,15 +105,21 @@ public:
     bool filter(const RotorVector& f_c, const Measurement& y);
     // k_hat from d_hat and the command of the step just filtered.
     void estimate_health(const RotorVector& f_c);
+    // k_hat from a given fault vector (a smoothed one) and command, as estimate_health does.
+    void estimate_health(const Control& d, const RotorVector& f_c);
     // The exact margin at k_hat from the facet table's certified candidate rows (NaN without a
     // table).
     void assess_margin();
     // The fitted rho_hat at k_hat and P = max(1 - ||x_hat - x_ref|| / (epsilon rho_hat), 0),
     // yaw error wrapped; 0 when rho_hat <= 0.
     void assess_capability(const State& x_ref);
+    // The same at a given state estimate (a smoothed one) instead of the filter's.
+    void assess_capability(const State& x_ref, const State& x_hat);
 
     const Augmented& estimate() const { return ekf_.estimate(); }
+    const FaultEkf& filter_model() const { return ekf_; }
     const RotorVector& rotor_health() const { return health_.estimate(); }
+    const RotorHealthEstimator& health_estimator() const { return health_; }
     double rho_fit() const { return rho_fit_; }
     double rho_exact() const { return rho_exact_; }
     double capability() const { return capability_; }

@@ -1,0 +1,30 @@
+// Fixed-interval Rauch-Tung-Striebel smoothing of the fault EKF (docs/method.md §5.1) over a
+// recorded run: a backward pass over the filter's own linearisations. The forward pass keeps
+// one FilterRecord per step (the posterior and the command held over the next step, about
+// 1.3 kB); the backward pass recomputes each step's prior and transition Jacobian from them
+// with the same FaultEkf, so nothing but the record is stored.
+#pragma once
+
+#include "quadcap/ekf.hpp"
+
+#include <vector>
+
+namespace quadcap {
+
+struct FilterRecord {
+    Augmented estimate = Augmented::Zero();      // posterior X_i|i at t_i
+    Covariance covariance = Covariance::Zero();  // its covariance P_i|i
+    Control command = Control::Zero();           // u_c = B_f f_c held from t_i to t_i+1
+};
+
+// Replaces each record's posterior by the smoothed estimate X_i|N and covariance P_i|N, from
+// the last record back to the first (the last is its own smoothed estimate; its command is not
+// used). With x_p, P_p the prior of step i+1 from record i and F its transition Jacobian:
+//   C = P_i|i F^T P_p^-1              (an LDLT solve, P_p symmetric positive definite)
+//   X_i|N = X_i|i + C (X_i+1|N - x_p)
+//   P_i|N = P_i|i + C (P_i+1|N - P_p) C^T, symmetrised.
+// `model` is the filter that produced the records (its dt, body and noise); checks for
+// cancellation every 1024 steps.
+void smooth(const FaultEkf& model, std::vector<FilterRecord>& records);
+
+}  // namespace quadcap
