@@ -7,6 +7,12 @@ HDF5, the simulation layout where it applies (quadcap.formats.simulation):
 /state, /rotor, /channel   dimension scales
 /measured/x                (N, 8) the log's states on the clock (phi, theta, psi, h, p, q, r, v_h)
 /estimate/x, /estimate/d, /estimate/k    the fault EKF's states, fault vector and k_hat
+/estimate/k_std            (N, m) standard deviation of k_hat from the covariance of d (NaN:
+                           held by the guard, or the first row)
+/estimate/innovation       (N, 8) measured minus the filter's prior, state units (row 0 NaN)
+/estimate/innovation_variance   (N, 8) the prior's variance plus R, squared state units
+/smoothed/x, d, k, k_std   the fixed-interval (RTS) smoothed estimate and its k_hat, k_std
+/smoothed/P, rho_hat_fit, rho_hat_exact   the assessment at the smoothed estimate
 /command/f                 (N, m) rotor thrust commands from the logged ones, N
 /command/logged            (N, m) the logged commands (PWM us or normalised), attribute `topic`
 /assessment/P, rho_hat_fit, rho_hat_exact
@@ -39,6 +45,12 @@ ESTIMATE_X, ESTIMATE_D, ESTIMATE_K = (
 )
 COMMAND_F, COMMAND_LOGGED = simulation.COMMAND_F, "command/logged"
 P, RHO_FIT, RHO_EXACT = simulation.P, simulation.RHO_FIT, simulation.RHO_EXACT
+ESTIMATE_K_STD = "estimate/k_std"
+ESTIMATE_INNOVATION = "estimate/innovation"
+ESTIMATE_INNOVATION_VARIANCE = "estimate/innovation_variance"
+SMOOTHED_X, SMOOTHED_D, SMOOTHED_K = "smoothed/x", "smoothed/d", "smoothed/k"
+SMOOTHED_K_STD, SMOOTHED_P = "smoothed/k_std", "smoothed/P"
+SMOOTHED_RHO_FIT, SMOOTHED_RHO_EXACT = "smoothed/rho_hat_fit", "smoothed/rho_hat_exact"
 IDENTITY_PREFIX = "log_"
 EVENT_COLUMNS = (
     "log",

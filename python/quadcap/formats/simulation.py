@@ -53,6 +53,9 @@ def layout(name: str, rotors: int) -> tuple[tuple[int, ...], str | None]:
         "k": ((rotors,), "rotor"),
         "d": ((len(FAULT_CHANNELS),), "channel"),
         "f": ((rotors,), "rotor"),
+        "k_std": ((rotors,), "rotor"),
+        "innovation": ((len(STATES),), "state"),
+        "innovation_variance": ((len(STATES),), "state"),
     }
     return columns.get(name, ((), None))  # P and the rho series: one value a row
 
@@ -76,6 +79,9 @@ class Series:
             "d": ", ".join(FAULT_UNITS),
             "f": "N",
             "P": "1",
+            "k_std": "1 (standard deviation of rotor health)",
+            "innovation": ", ".join(STATE_UNITS),
+            "innovation_variance": ", ".join(f"({u})^2" for u in STATE_UNITS),
         }
         self.time = t
         self.datasets: dict[str, Any] = {}
@@ -180,7 +186,7 @@ class Results:
     assessment: dict[str, Any]  # /assessment attributes
 
 
-GROUPS = ("truth", "measured", "estimate", "command", "assessment")
+GROUPS = ("truth", "measured", "estimate", "smoothed", "command", "assessment")
 # (estimate, truth) pairs whose difference an envelope keeps too (a replay's truth: measured/x).
 ERRORS = ((ESTIMATE_X, TRUTH_X), (ESTIMATE_K, TRUTH_K), (ESTIMATE_X, "measured/x"))
 BLOCK_ROWS = 1 << 15  # rows read at a time for an envelope
