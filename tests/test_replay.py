@@ -20,8 +20,8 @@ from reference_replay import replay_reference
 from synthetic_log import BOOT_OFFSET, LogPlan, quaternion_from_euler, write_log, write_ulog
 
 SHARED_LOG = Path(__file__).resolve().parents[1].parent / "shared/data/px4-quadx-rotor-faults"
-# k_hat error tolerance against the truth, per rotor, RMS over the run from 1 s after take-off
-# and after each fault onset (the filter's settling time); measured about 0.02.
+# Smoothed k_hat error tolerance against the truth, per rotor, RMS over the run from 1 s after
+# take-off and after each fault onset (the filter's settling time).
 K_RMS = 0.035
 SETTLE = 1.0  # s
 
@@ -55,12 +55,12 @@ def truth_on(run, time: np.ndarray, key: str, ground: float = 0.0) -> np.ndarray
     return np.column_stack([np.interp(t, t_sim, values[:, j]) for j in range(values.shape[1])])
 
 
-def k_rms(run, rep, onsets: list[float], ground: float = 0.0) -> np.ndarray:
+def k_rms(run, rep, onsets: list[float], ground: float = 0.0, key=fmt.SMOOTHED_K) -> np.ndarray:
     t = rep.time - BOOT_OFFSET - ground
     keep = t >= SETTLE
     for onset in onsets:
         keep &= ~((t >= onset) & (t < onset + SETTLE))
-    err = rep.arrays[fmt.ESTIMATE_K] - truth_on(run, rep.time, "k", ground)
+    err = rep.arrays[key] - truth_on(run, rep.time, "k", ground)
     return np.sqrt(np.mean(err[keep] ** 2, axis=0))
 
 
@@ -106,7 +106,10 @@ def _compare_with_port(data: dict, log_plan: LogPlan, seed: int, atol: float) ->
     def acai(k):
         return quadcap.acai(af.B_f * k, af.f_min, af.f_max, af.hover_point)
 
-    ref = replay_reference(p, flight.x, flight.f, flight.dt, acai)
+    # the port runs the core loop alone: on the commands assess() gave the core (thrust scale
+    # of the first hover and the common scale applied), over a flight that is assessable
+    assert np.isfinite(arrays[fmt.P]).all()
+    ref = replay_reference(p, flight.x, arrays[fmt.COMMAND_F], flight.dt, acai)
     assert np.min(ref["k_hat"]) < 0.8  # the fault is seen (the bounded solve is exercised)
     for key, name in PORT_KEYS:
         np.testing.assert_allclose(arrays[name], ref[key], rtol=0, atol=atol, err_msg=key)
@@ -173,8 +176,8 @@ def test_healthy_flight_has_no_events(quad_healthy):
     k = rep.arrays[fmt.ESTIMATE_K]
     t = rep.time - BOOT_OFFSET
     assert rep.summary["events"] == []
-    # The rule's margin: a healthy k_hat stays well above the onset threshold.
-    assert k[t > SETTLE].min() > EventRule().onset_below + 0.04
+    # The rule's margin: a healthy k_hat stays well inside the smallest loss an event reports.
+    assert k[t > SETTLE].min() > 1 - EventRule().min_loss + 0.1
     assert rep.summary["hover_infeasible"] == []
 
 
@@ -397,8 +400,8 @@ def test_never_airborne_is_an_empty_window(tmp_path):
         ({"pwm": {"min": 2000, "max": 1000}}, r"log\.pwm\.max: expected a number > min"),
         ({"rates": "gyro"}, r"log\.rates: expected one of auto, vehicle_angular_velocity"),
         (
-            {"events": {"onset_below": 0.9, "end_above": 0.8}},
-            r"log\.events\.end_above: .*>= onset_below \(0.9\)",
+            {"events": {"min_loss": 1.5}},
+            r"log\.events\.min_loss: .*< 1",
         ),
         ({"colour": 1}, r"log\.colour: unknown key"),
     ],
@@ -413,24 +416,8 @@ def test_bad_log_section(log, message):
 # ---------------------------------------------------------------- events
 
 
-def test_fault_events_rule():
+def test_intervals():
     t = np.arange(0, 20, 0.01)
-    k = np.ones((len(t), 3))
-    k[(t >= 2) & (t < 5), 0] = 0.6  # an event of 3 s
-    k[(t >= 7) & (t < 7.5), 0] = 0.5  # too short
-    k[(t >= 9) & (t < 14), 1] = 0.7
-    k[(t >= 11) & (t < 12), 1] = 0.88  # inside the hysteresis band: the event goes on
-    k[(t >= 12.5) & (t < 12.8), 1] = 0.95  # back above end_above for 0.3 s: still one event
-    k[t >= 18, 2] = 0.4  # still active at the end, 2 s long
-    k[(t >= 15) & (t < 15.9), 2] = 0.5  # below for 0.9 s: no event
-    events = replay.fault_events(t, k)
-    assert [(e["rotor"], e["onset"], e["end"]) for e in events] == [
-        (1, pytest.approx(2.0), pytest.approx(5.0)),
-        (2, pytest.approx(9.0), pytest.approx(14.0)),
-        (3, pytest.approx(18.0), None),
-    ]
-    assert events[0]["health"] == pytest.approx(0.6)
-    assert events[1]["health"] == pytest.approx((3.7 * 0.7 + 0.88 + 0.3 * 0.95) / 5, abs=1e-3)
     assert replay.intervals(t, (t >= 3) & (t < 4)) == [[pytest.approx(3.0), pytest.approx(4.0)]]
 
 
@@ -450,7 +437,10 @@ def test_shared_log_runs_and_finds_events(tmp_path):
     assert summary["command_topic"] == "actuator_outputs"
     assert summary["window_source"] == "vehicle_land_detected"
     assert len(summary["events"]) >= 1
-    assert np.all(np.isfinite(fmt.read(out).arrays[fmt.ESTIMATE_K]))
+    arrays = fmt.read(out).arrays
+    assessed = np.isfinite(arrays[fmt.P])
+    assert assessed.mean() > 0.9  # on the ground before take-off and after touch-down: NaN
+    assert np.all(np.isfinite(arrays[fmt.ESTIMATE_K][assessed]))
 
 
 def test_a_folder_of_ulog_files_is_many_logs(quad_step, tmp_path):

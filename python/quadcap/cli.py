@@ -325,6 +325,12 @@ def plot(results: str, output: str | None, dpi: int, separate: bool, force: bool
     help="Run one task per log on a Dask cluster (needs quadcap[dask]; workers must see the "
     "log paths).",
 )
+@click.option(
+    "--causal",
+    is_flag=True,
+    help="Events and summary from the causal estimate (what an on-board assessor would have "
+    "said at each moment) instead of the smoothed one (the whole log).",
+)
 @force_option
 @json_option
 @quiet_option
@@ -336,6 +342,7 @@ def replay(
     end: float | None,
     workers: int | None,
     scheduler: str | None,
+    causal: bool,
     force: bool,
     as_json: bool,
     quiet: bool,
@@ -343,10 +350,12 @@ def replay(
     """Assess recorded PX4 flights: LOG is a ULog file (.ulg), a folder of .ulg files, or a
     folder of one log's ulog2csv CSV files.
 
-    Puts the log's states and motor commands on one clock (the body-rate topic's rate), runs
-    the simulation's fault EKF, rotor health k_hat, rho_hat and P on them in C++, and reports
-    the fault events (rotor, onset, end, mean health), the capability minimum and when hover
-    was infeasible. Writes one HDF5 file per log and a CSV table of all events; a log that
+    Puts the log's states and motor commands on one clock (the body-rate topic's rate), finds
+    where the hover model holds (airborne, under control), calibrates the thrust scale on the
+    first hover, runs the simulation's fault EKF and its smoother, rotor health k_hat, rho_hat
+    and P on them in C++, and reports the fault events (rotor, onset, end, how it ended, health
+    with its interval), when control was lost, the capability minimum and when hover was
+    infeasible. Writes one HDF5 file per log and a CSV table of all events; a log that
     cannot be assessed is reported in the table and does not stop the others (exit code 1).
     """
     from quadcap import replay as rp
@@ -355,7 +364,9 @@ def replay(
     paths = rp.expand_logs(list(logs))
     outputs, table = rp.output_paths(paths, output, force)
     with progress("logs", len(paths), quiet or as_json or len(paths) == 1) as update:
-        rows = rp.replay_logs(paths, cfg, outputs, table, start, end, workers, scheduler, update)
+        rows = rp.replay_logs(
+            paths, cfg, outputs, table, start, end, workers, scheduler, update, causal
+        )
     failed = [r for r in rows if r["status"] != "ok"]
     if as_json:
         summaries = [r.get("summary") or {"log": r["log"], "error": r["error"]} for r in rows]

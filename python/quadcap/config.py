@@ -983,8 +983,9 @@ class EventRule:
     """Where the hover model holds and when a rotor's health makes a fault event
     (quadcap.diagnosis; docs/method.md §9.5-9.7)."""
 
-    min_loss: float = 0.2  # smallest loss of thrust 1 - k an event reports
-    z: float = 3.0  # significance of the loss, standard deviations
+    min_loss: float = 0.3  # smallest loss of thrust 1 - k an event reports
+    evidence: float = 1.0  # s, CUSUM evidence (loss beyond min_loss / 2 in sigmas, summed in time)
+    z: float = 3.0  # half-width of the health's interval, standard deviations
     attitude_limit: float = 60.0  # deg, |phi| or |theta| beyond: control lost
     free_fall: float = 0.7  # g, vertical acceleration below -free_fall g: free fall
     ground_force: float = 0.3  # weights, upward force beyond the commanded thrust: on the ground
@@ -1082,13 +1083,21 @@ EVENTS = Table(
         Key(
             "min_loss",
             "number",
-            0.2,
+            0.3,
             "smallest loss of thrust 1 - k_hat an event reports",
             "1",
             positive=True,
             below=1.0,
         ),
-        Key("z", "number", 3.0, "significance of the loss", "standard deviations", positive=True),
+        Key(
+            "evidence",
+            "number",
+            1.0,
+            "CUSUM threshold: (loss - min_loss / 2) / sigma summed over time",
+            "s",
+            positive=True,
+        ),
+        Key("z", "number", 3.0, "half-width of the health's interval", "sigma", positive=True),
         Key(
             "attitude_limit",
             "number",
@@ -1116,11 +1125,19 @@ EVENTS = Table(
             positive=True,
         ),
         Key(
-            "regain", "number", 2.0, "time inside every limit to count as under control", "s",
+            "regain",
+            "number",
+            2.0,
+            "time inside every limit to count as under control",
+            "s",
             minimum=0.0,
         ),
         Key(
-            "window", "number", 0.5, "averaging of the vertical acceleration and force", "s",
+            "window",
+            "number",
+            0.5,
+            "averaging of the vertical acceleration and force",
+            "s",
             positive=True,
         ),
         Key(

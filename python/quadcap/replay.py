@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from quadcap import _core, cluster, flightlog, interrupt
-from quadcap.config import Config, EventRule, measure_units
+from quadcap import _core, cluster, diagnosis, flightlog, interrupt
+from quadcap.config import Config, measure_units
 from quadcap.flightlog import FlightLog
 from quadcap.formats import replay as replay_format
 from quadcap.formats.hdf5 import check_output, staged, together
@@ -35,57 +35,7 @@ from quadcap.scenario import (
 )
 from quadcap.schema import ConfigError, check_number
 
-# ---------------------------------------------------------------- events
-
-
-def _lasting_runs(time: np.ndarray, mask: np.ndarray, duration: float) -> np.ndarray:
-    """First indices of the runs of True in mask that last at least `duration` (from their
-    first to their last sample)."""
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    return starts[time[stops - 1] - time[starts] >= duration]
-
-
-def fault_events(
-    time: np.ndarray, k_hat: np.ndarray, rule: EventRule | None = None
-) -> list[dict[str, Any]]:
-    """Fault events of each rotor (1-based), in onset order: onset and end in s of the log
-    clock (end None: still active at the end of the log), health the mean k_hat during it.
-
-    An event starts when k_hat_i has stayed below `onset_below` for `min_duration` (onset: when
-    it fell below) and ends when it has stayed above `end_above` for `min_duration` (end: when
-    it rose above). The band between the thresholds neither starts nor ends an event
-    (hysteresis), and the durations debounce both edges: a dip of the noise starts nothing, and
-    an underdetermined k_hat (six rotors, four equations) that wanders back for a moment does
-    not split an event. Healthy synthetic flights (tests/test_replay.py; noise as PX4's
-    estimator logs it, rates of 250 Hz or PX4's default 10-50 Hz) keep k_hat above 0.90 (RMS
-    deviation 0.02) and never below 0.92 for more than 0.06 s, so the defaults (0.85 for 1 s)
-    are far outside them; real flights are noisier, and the debounce keeps their dips quiet.
-    `rule` None: the defaults."""
-    rule = rule or EventRule()
-    time = np.asarray(time, dtype=float)
-    k_hat = np.asarray(k_hat, dtype=float)
-    events: list[dict[str, Any]] = []
-    for rotor in range(k_hat.shape[1]):
-        k = k_hat[:, rotor]
-        onsets = _lasting_runs(time, k < rule.onset_below, rule.min_duration)
-        ends = _lasting_runs(time, k > rule.end_above, rule.min_duration)
-        while onsets.size:
-            a = int(onsets[0])
-            later = ends[ends > a]
-            b = int(later[0]) if later.size else None
-            events.append(
-                {
-                    "rotor": rotor + 1,
-                    "onset": float(time[a]),
-                    "end": None if b is None else float(time[b]),
-                    "health": float(np.mean(k[a:b])),
-                }
-            )
-            if b is None:
-                break
-            onsets = onsets[onsets > b]
-    return sorted(events, key=lambda e: (e["onset"], e["rotor"]))
+# ---------------------------------------------------------------- summaries
 
 
 def intervals(time: np.ndarray, mask: np.ndarray) -> list[list[float]]:
@@ -153,23 +103,108 @@ def check_window(start: float | None, end: float | None) -> None:
         raise ConfigError(f"--start: {start:g} s is not before --end ({end:g} s)")
 
 
-def assess(p: Plan, flight: FlightLog) -> ReplayRun:
-    """The assessment of an aligned log and its summary."""
-    result = interrupt.call(_core.run_replay, build_spec(p, flight.dt), flight.x, flight.f)
-    rows = len(np.asarray(result.capability))
+ROWS_AT_LEAST = 2  # an assessable stretch shorter than this is left unassessed
+COMMON_WINDOW = 0.5  # s, the trailing window of the common thrust scale (diagnosis)
+
+
+def _core_arrays(
+    p: Plan, flight: FlightLog, f: np.ndarray, rows: slice, smooth: bool
+) -> tuple[dict, float]:
+    """The C++ assessment of one assessable stretch of the clock: the arrays by formats.replay
+    key and the time (s from the stretch's start) at which the estimate failed, or NaN."""
+    spec = build_spec(p, flight.dt)
+    if hasattr(spec, "smooth"):
+        spec.smooth = smooth
+    reference = getattr(flight, "reference", None)  # set-points of P (NaN: level flight)
+    result = interrupt.call(
+        _core.run_replay,
+        spec,
+        flight.x[rows],
+        f[rows],
+        None if reference is None else reference[rows],
+    )
     arrays = {
-        replay_format.MEASURED_X: flight.x[:rows],
         replay_format.ESTIMATE_X: np.asarray(result.x_hat),
         replay_format.ESTIMATE_D: np.asarray(result.d_hat),
         replay_format.ESTIMATE_K: np.asarray(result.k_hat),
-        replay_format.COMMAND_F: flight.f[:rows],
+        replay_format.ESTIMATE_K_STD: np.asarray(result.k_std),
+        replay_format.ESTIMATE_INNOVATION: np.asarray(result.innovation),
+        replay_format.ESTIMATE_INNOVATION_VARIANCE: np.asarray(result.innovation_variance),
         replay_format.P: np.asarray(result.capability),
         replay_format.RHO_FIT: np.asarray(result.rho_fit),
         replay_format.RHO_EXACT: np.asarray(result.rho_exact),
     }
+    if len(result.capability_smooth):  # the spec asked for the smoothed estimate
+        arrays.update(
+            {
+                replay_format.SMOOTHED_X: np.asarray(result.x_smooth),
+                replay_format.SMOOTHED_D: np.asarray(result.d_smooth),
+                replay_format.SMOOTHED_K: np.asarray(result.k_smooth),
+                replay_format.SMOOTHED_K_STD: np.asarray(result.k_std_smooth),
+                replay_format.SMOOTHED_P: np.asarray(result.capability_smooth),
+                replay_format.SMOOTHED_RHO_FIT: np.asarray(result.rho_fit_smooth),
+                replay_format.SMOOTHED_RHO_EXACT: np.asarray(result.rho_exact_smooth),
+            }
+        )
+    return arrays, float(result.failure_time)
+
+
+def _assess_stretches(
+    p: Plan, flight: FlightLog, f: np.ndarray, valid: np.ndarray, smooth: bool = True
+) -> tuple[dict[str, np.ndarray], float | None]:
+    """The core's arrays over the whole clock (NaN outside the assessable rows, which
+    `valid` loses where a stretch is too short or its estimate failed) and the time the
+    estimate first failed (None: never)."""
+    n = len(flight.time)
+    arrays: dict[str, np.ndarray] = {}
+    failure = None
+    for a, b in diagnosis.runs(valid):
+        if b - a < ROWS_AT_LEAST:
+            valid[a:b] = False
+            continue
+        part, failed = _core_arrays(p, flight, f, slice(a, b), smooth)
+        for key, values in part.items():
+            if key not in arrays:
+                arrays[key] = np.full((n, *values.shape[1:]), np.nan)
+            arrays[key][a : a + len(values)] = values
+        if len(part[replay_format.P]) < b - a:
+            valid[a + len(part[replay_format.P]) : b] = False
+        if failure is None and np.isfinite(failed):
+            failure = float(flight.time[a] + failed)
+    return arrays, failure
+
+
+def assess(p: Plan, flight: FlightLog, causal: bool = False) -> ReplayRun:
+    """The assessment of an aligned log and its summary: the stretches outside the hover
+    model (on the ground, tumbling, in free fall) are found first and left unassessed (NaN
+    rows), the thrust commands are scaled by the first hover's calibration, and each
+    assessable stretch is estimated on its own, so that a tumble's data reach neither the
+    filter nor the smoother of the flight before it. Events and the summary come from the
+    smoothed estimate, or the causal one with `causal`."""
+    af, rule = p.config.airframe, p.config.log.events
+    n = len(flight.time)
+    stretches = diagnosis.outside_hover_model(
+        flight.time, flight.x, flight.f, af.mass, af.gravity, rule
+    )
+    valid = diagnosis.assessable(n, stretches)
+    calibration = diagnosis.hover_thrust_scale(
+        flight.time, flight.x, flight.f, af.mass, af.gravity, valid, rule
+    )
+    f = flight.f * calibration["scale"]
+    first, _ = _assess_stretches(p, flight, f, valid, smooth=False)
+    if first:
+        window = int(round(COMMON_WINDOW / flight.dt))
+        common = diagnosis.common_thrust_scale(first[replay_format.ESTIMATE_K], valid, window)
+        f = f * common[:, None]
+    arrays, failure = _assess_stretches(p, flight, f, valid)
+    if not arrays:
+        raise ConfigError(
+            f"{flight.identity['file']}: no stretch of the flight window is inside the hover "
+            f"model ({', '.join(sorted({s.reason for s in stretches}))} throughout)"
+        )
+    arrays = {replay_format.MEASURED_X: flight.x, **arrays, replay_format.COMMAND_F: f}
     run = ReplayRun(p, flight, arrays, {})
-    failure = None if np.isnan(result.failure_time) else float(flight.time[0] + result.failure_time)
-    run.summary = summarise(run, failure)
+    run.summary = summarise(run, valid, stretches, calibration, causal, failure)
     return run
 
 
@@ -178,21 +213,37 @@ def replay(
     config: Config | Plan,
     start: float | None = None,
     end: float | None = None,
+    causal: bool = False,
 ) -> ReplayRun:
     """Reads, aligns and assesses one log (a `.ulg` file or a ulog2csv folder); start/end
-    (s of the log clock) replace the flight window of vehicle_land_detected."""
+    (s of the log clock) replace the flight window of vehicle_land_detected; `causal`: events
+    and summary from the causal (on-board) estimate instead of the smoothed one."""
     check_window(start, end)
     p = config if isinstance(config, Plan) else plan(config)
     settings = replace(p.config.log, start=start, end=end)
     flight = flightlog.read_flight_log(path, settings, p.config.airframe.f_max)
-    return assess(p, flight)
+    return assess(p, flight, causal)
 
 
-def summarise(run: ReplayRun, failure: float | None = None) -> dict[str, Any]:
+def summarise(
+    run: ReplayRun,
+    valid: np.ndarray,
+    stretches: list[diagnosis.Stretch],
+    calibration: dict[str, Any],
+    causal: bool = False,
+    failure: float | None = None,
+) -> dict[str, Any]:
     a, flight, time = run.arrays, run.flight, run.time
-    p = a[replay_format.P]
-    rho = a[replay_format.RHO_EXACT]
-    i_min = int(np.argmin(p))
+    rule = run.plan.config.log.events
+    smoothed = replay_format.SMOOTHED_K in a and not causal
+    k = a[replay_format.SMOOTHED_K if smoothed else replay_format.ESTIMATE_K]
+    k_std = a[replay_format.SMOOTHED_K_STD if smoothed else replay_format.ESTIMATE_K_STD]
+    p = np.where(valid, a[replay_format.P], np.nan)
+    rho = np.where(valid, a[replay_format.RHO_EXACT], np.nan)
+    i_min = int(np.nanargmin(p)) if np.isfinite(p).any() else 0
+    lost = next((s for s in stretches if s.reason != diagnosis.GROUND and s.start > 0), None)
+    last = stretches[-1] if stretches else None
+    landed = last if last and last.reason == diagnosis.GROUND and last.stop == len(time) else None
     return {
         "log": flight.identity,
         "airframe": run.plan.config.airframe.name,
@@ -202,10 +253,19 @@ def summarise(run: ReplayRun, failure: float | None = None) -> dict[str, Any]:
         "rate_topic": flight.rate_topic,
         "command_topic": flight.command_topic,
         "thrust": flight.thrust_info,
+        "thrust_scale": calibration,
+        "estimate": "smoothed" if smoothed else "causal",
         "epsilon": run.plan.epsilon,
         "epsilon_source": run.plan.epsilon_source,
-        "events": fault_events(time, a[replay_format.ESTIMATE_K], run.plan.config.log.events),
-        "capability_min": float(p[i_min]),
+        "outside_hover_model": [
+            [float(time[s.start]), float(time[s.stop - 1]), s.reason] for s in stretches
+        ],
+        "control_lost": None
+        if lost is None
+        else {"time": float(time[lost.start]), "reason": lost.reason},
+        "touchdown": None if landed is None or landed.start == 0 else float(time[landed.start]),
+        "events": diagnosis.fault_events(time, k, k_std, valid, stretches, rule),
+        "capability_min": float(p[i_min]) if np.isfinite(p).any() else None,
         "capability_min_time": float(time[i_min]),
         "rho_hat_exact_min": float(np.nanmin(rho)) if np.isfinite(rho).any() else None,
         "hover_infeasible": intervals(time, rho <= 0.0),
@@ -216,23 +276,32 @@ def summarise(run: ReplayRun, failure: float | None = None) -> dict[str, Any]:
 def format_summary(summary: dict[str, Any]) -> str:
     log = summary["log"]
     w = summary["window"]
+    scale = summary["thrust_scale"]
     lines = [
-        f"{log['file']}: {summary['airframe']}, {w[1] - w[0]:.1f} s assessed "
+        f"{log['file']}: {summary['airframe']}, {w[1] - w[0]:.1f} s "
         f"([{w[0]:.2f}, {w[1]:.2f}] s of the log clock, {summary['window_source']}), "
-        f"{1 / summary['dt']:.0f} Hz",
+        f"{1 / summary['dt']:.0f} Hz, {summary['estimate']} estimate",
+        f"  thrust scale            {scale['scale']:.3f} ({scale['source']}"
+        + (f" {scale['window'][0]:.1f}-{scale['window'][1]:.1f} s)" if "window" in scale else ")"),
     ]
     if not summary["events"]:
         lines.append("  no fault events")
     for e in summary["events"]:
-        end = "still active" if e["end"] is None else f"to {e['end']:.2f} s"
+        end = "still active at the end" if e["end"] is None else f"to {e['end']:.2f} s"
         lines.append(
-            f"  rotor {e['rotor']}: from {e['onset']:.2f} s {end}, mean health {e['health']:.3f}"
+            f"  rotor {e['rotor']}: from {e['onset']:.2f} s {end} ({e['ended']}), health "
+            f"{e['health']:.2f} [{e['health_low']:.2f}, {e['health_high']:.2f}]"
         )
+    lost, landed = summary["control_lost"], summary["touchdown"]
+    if lost is not None:
+        lines.append(f"  control lost at {lost['time']:.2f} s ({lost['reason']}): no health after")
+    if landed is not None:
+        lines.append(f"  touch-down at {landed:.2f} s")
     infeasible = summary["hover_infeasible"]
     total = sum(b - a for a, b in infeasible)
-    rho = summary["rho_hat_exact_min"]
+    rho, p_min = summary["rho_hat_exact_min"], summary["capability_min"]
     lines.append(
-        f"  capability P min        {summary['capability_min']:.3f} at "
+        f"  capability P min        {'n/a' if p_min is None else f'{p_min:.3f}'} at "
         f"{summary['capability_min_time']:.2f} s"
     )
     lines.append(f"  rho_hat (exact) min     {'n/a' if rho is None else f'{rho:.4f}'}")
@@ -285,12 +354,13 @@ def replay_one(
     start: float | None,
     end: float | None,
     output: str | Path,
+    causal: bool = False,
 ) -> dict[str, Any]:
     """Replays one log and writes its results file; the row of the summary table, with the
     error (one line) instead when the log cannot be assessed. Runs in a worker process or on a
     Dask worker (which must see the log's path)."""
     try:
-        run = replay(path, p, start, end)
+        run = replay(path, p, start, end, causal)
         write_results(run, output)
     except (ValueError, OSError) as exc:  # ConfigError, a core argument check, an I/O error
         return {"log": str(path), "status": "error", "error": str(exc), "output": None}
@@ -306,6 +376,7 @@ def replay_many(
     workers: int | None = None,
     scheduler: str | None = None,
     progress: Callable[[int], None] | None = None,
+    causal: bool = False,
 ) -> list[dict[str, Any]]:
     """Rows of `replay_one` for every log (in order): on `workers` processes (default: every
     core), or as one task per log on the Dask cluster at `scheduler`. progress(1) is called as
@@ -326,7 +397,9 @@ def replay_many(
         try:
             return collect(
                 [
-                    client.submit(replay_one, str(log), p, start, end, str(out), pure=False).result
+                    client.submit(
+                        replay_one, str(log), p, start, end, str(out), causal, pure=False
+                    ).result
                     for log, out in jobs
                 ]
             )
@@ -335,7 +408,7 @@ def replay_many(
     count = min(len(logs), workers or os.cpu_count() or 1)
     if count <= 1:
         return collect(
-            [functools.partial(replay_one, log, p, start, end, out) for log, out in jobs]
+            [functools.partial(replay_one, log, p, start, end, out, causal) for log, out in jobs]
         )
     # Interrupted, the command stops its workers at once (a log's C++ loop cannot be left
     # otherwise); what they had written is removed (formats.hdf5.together). A signal during
@@ -345,7 +418,10 @@ def replay_many(
         with interrupt.deferred():
             pool = multiprocessing.Pool(count, initializer=interrupt.worker)
         rows = collect(
-            [pool.apply_async(replay_one, (log, p, start, end, out)).get for log, out in jobs]
+            [
+                pool.apply_async(replay_one, (log, p, start, end, out, causal)).get
+                for log, out in jobs
+            ]
         )
     except BaseException:
         if pool is not None:
@@ -392,6 +468,7 @@ def replay_logs(
     workers: int | None = None,
     scheduler: str | None = None,
     progress: Callable[[int], None] | None = None,
+    causal: bool = False,
 ) -> list[dict[str, Any]]:
     """`quadcap replay`: every log's results file and the events table of all of them; the
     rows of that table. A single local log's error is raised (nothing is written); with several,
@@ -403,14 +480,14 @@ def replay_logs(
     if len(logs) > 1 or scheduler is not None:
         with together():  # every results file and the events table appear together
             files = [staged(out) for out in outputs]
-            rows = replay_many(logs, p, files, start, end, workers, scheduler, progress)
+            rows = replay_many(logs, p, files, start, end, workers, scheduler, progress, causal)
             for row, out in zip(rows, outputs, strict=True):
                 if row["output"] is not None:
                     row["output"] = str(out)
             replay_format.write_events(table, rows)
         return rows
     with together():  # the results file and its events table appear together
-        run = replay(logs[0], p, start, end)
+        run = replay(logs[0], p, start, end, causal)
         write_results(run, outputs[0])
         rows = [
             {"log": str(logs[0]), "status": "ok", "output": str(outputs[0]), "summary": run.summary}

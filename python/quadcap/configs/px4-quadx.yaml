@@ -24,7 +24,7 @@ log:
     c_t: 1.105e-5             # N s^2
     a: 1148.0                 # C_b U_b, rad/s
     b: -141.4                 # w_b, rad/s
-  events: {onset_below: 0.85, end_above: 0.92, min_duration: 1.0}   # k_hat thresholds, s
+
 
 controller:
   type: pd
@@ -47,8 +47,9 @@ estimator:
   tuning: spectral
   Q: 0.1               # (rad/s)^2/s, (m/s)^2/s: ten times the simulated truth's, for the
                        # unmodelled motion of a real flight (command hold, motor lag, drag)
-  # lost thrust of 1 N^2/s per rotor through diag(B_f B_f^T) = [4, 4 (r/sqrt 2)^2, .., 4 k_mu^2]
-  R_d: [4.0, 0.10125, 0.10125, 0.001037]
+  # a rotor's hover thrust f_h (3.43 N) lost within a second at one sigma: f_h^2 per s
+  # per rotor, through diag(B_f B_f^T) = [4, 4 (r/sqrt 2)^2, .., 4 k_mu^2] (docs/method.md §9.5)
+  R_d: [47.0, 1.19, 1.19, 0.0122]
   # per sample, what PX4's estimator logs: attitude 0.002 rad, rates 0.01 rad/s, h and v_h 0.02
   R: [4.0e-6, 4.0e-6, 4.0e-6, 4.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 4.0e-4]
   P0: 0.001

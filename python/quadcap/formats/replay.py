@@ -55,10 +55,15 @@ IDENTITY_PREFIX = "log_"
 EVENT_COLUMNS = (
     "log",
     "status",
+    "estimate",
     "rotor",
     "onset_s",
     "end_s",
+    "ended",
     "health",
+    "health_low",
+    "health_high",
+    "control_lost_s",
     "capability_min",
     "rho_hat_exact_min",
     "output",
@@ -105,19 +110,31 @@ def event_rows(row: dict[str, Any]) -> list[dict[str, Any]]:
     if row["status"] != "ok":
         return [{**base, "error": row["error"]}]
     s = row["summary"]
-    base.update(capability_min=s["capability_min"], rho_hat_exact_min=s["rho_hat_exact_min"])
+    lost = s["control_lost"]
+    base.update(
+        estimate=s["estimate"],
+        control_lost_s=_rounded(lost and lost["time"]),
+        capability_min=_rounded(s["capability_min"]),
+        rho_hat_exact_min=_rounded(s["rho_hat_exact_min"]),
+    )
     if not s["events"]:
         return [base]
     return [
         {
             **base,
             "rotor": e["rotor"],
-            "onset_s": e["onset"],
-            "end_s": "" if e["end"] is None else e["end"],
-            "health": e["health"],
+            "onset_s": _rounded(e["onset"]),
+            "end_s": _rounded(e["end"]),
+            "ended": e["ended"],
+            **{key: _rounded(e[key]) for key in ("health", "health_low", "health_high")},
         }
         for e in s["events"]
     ]
+
+
+def _rounded(value: float | None) -> float | str:
+    """Times to the millisecond and health to 0.001 (the CSV is read by people); None: ""."""
+    return "" if value is None else round(float(value), 3)
 
 
 def write_events(path: str | Path, rows: list[dict[str, Any]]) -> None:

@@ -1,0 +1,271 @@
+"""Fault diagnosis of a recorded flight, on arrays: where the hover model holds (the vehicle is
+airborne and under control), the thrust scale of the log's own healthy hover, and fault events
+from each rotor's health and its uncertainty (docs/method.md §9.5-9.7).
+
+Everything here is vectorised NumPy on the log's clock; the estimation itself (the fault EKF,
+its smoother and the health fit) is the C++ core's (quadcap.replay calls it per assessable
+stretch).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.ndimage import median_filter
+
+from quadcap.config import EventRule
+
+GROUND, ATTITUDE, FREE_FALL = "on the ground", "attitude", "free fall"
+
+
+@dataclass(frozen=True)
+class Stretch:
+    """Rows [start, stop) of the clock and why the hover model does not hold there."""
+
+    start: int
+    stop: int
+    reason: str
+
+
+def _moving_mean(values: np.ndarray, width: int) -> np.ndarray:
+    """Centred moving mean over `width` rows (shorter at the ends), along the first axis."""
+    width = max(1, width)
+    pad = np.concatenate([np.zeros((1, *values.shape[1:])), np.cumsum(values, axis=0)])
+    n = len(values)
+    lo = np.clip(np.arange(n) - width // 2, 0, n)
+    hi = np.clip(np.arange(n) + (width - width // 2), 0, n)
+    return (pad[hi] - pad[lo]) / (hi - lo).reshape(-1, *([1] * (values.ndim - 1)))
+
+
+def vertical_force(
+    time: np.ndarray, x: np.ndarray, f: np.ndarray, mass: float, gravity: float, window: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(vertical acceleration m/s^2, upward force excess as a fraction of the weight), both
+    averaged over `window` s: the excess is m (a + g) minus the vertical component of the
+    commanded rotor thrust, so it is about 0 in flight, near 1 on the ground with the motors
+    idle (the ground carries the weight), and near -1 in free fall with the motors driven."""
+    dt = float(np.median(np.diff(time))) if len(time) > 1 else 1.0
+    width = int(round(window / dt)) or 1
+    half = 0.5 * width * dt
+    v = x[:, 7]
+    a = (np.interp(time + half, time, v) - np.interp(time - half, time, v)) / (2 * half)
+    lift = np.cos(x[:, 0]) * np.cos(x[:, 1]) * f.sum(axis=1)
+    excess = (mass * (a + gravity) - _moving_mean(lift, width)) / (mass * gravity)
+    return a, excess
+
+
+def outside_hover_model(
+    time: np.ndarray,
+    x: np.ndarray,
+    f: np.ndarray,
+    mass: float,
+    gravity: float,
+    rule: EventRule,
+) -> list[Stretch]:
+    """The stretches where the hover model does not hold, in time order: on the ground (the
+    upward force exceeds the commanded thrust by `rule.ground_force` of the weight: the ground
+    carries the vehicle), attitude beyond `rule.attitude_limit` (tumbling), or free fall
+    (vertical acceleration below -`rule.free_fall` g). Stretches closer than `rule.regain` s
+    merge: the vehicle counts as back under control only after that long inside every limit.
+    A merged stretch keeps the reason it started with."""
+    if len(time) == 0:
+        return []
+    a, excess = vertical_force(time, x, f, mass, gravity, rule.window)
+    limit = np.radians(rule.attitude_limit)
+    reasons = np.full(len(time), "", dtype=object)
+    reasons[a < -rule.free_fall * gravity] = FREE_FALL
+    reasons[(np.abs(x[:, 0]) > limit) | (np.abs(x[:, 1]) > limit)] = ATTITUDE
+    reasons[excess > rule.ground_force] = GROUND
+    out = reasons != ""
+    edges = np.diff(np.concatenate([[0], out.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    stretches: list[Stretch] = []
+    for a0, b0 in zip(starts, stops, strict=True):
+        if stretches and time[a0] - time[stretches[-1].stop - 1] < rule.regain:
+            stretches[-1] = Stretch(stretches[-1].start, int(b0), stretches[-1].reason)
+        else:
+            stretches.append(Stretch(int(a0), int(b0), str(reasons[a0])))
+    return stretches
+
+
+def assessable(n: int, stretches: list[Stretch]) -> np.ndarray:
+    """Mask of the rows inside the hover model."""
+    mask = np.ones(n, dtype=bool)
+    for s in stretches:
+        mask[s.start : s.stop] = False
+    return mask
+
+
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of each run of True."""
+    edges = np.diff(np.concatenate([[0], np.asarray(mask, dtype=np.int8), [0]]))
+    return list(
+        zip(
+            np.flatnonzero(edges == 1).tolist(),
+            np.flatnonzero(edges == -1).tolist(),
+            strict=True,
+        )
+    )
+
+
+def hover_thrust_scale(
+    time: np.ndarray,
+    x: np.ndarray,
+    f: np.ndarray,
+    mass: float,
+    gravity: float,
+    valid: np.ndarray,
+    rule: EventRule,
+) -> dict[str, Any]:
+    """The thrust scale of the log's own first healthy hover: the median over the first
+    `rule.calibration` s of near-hover rows (inside the hover model, 1 m or more above the
+    take-off height, |v_h| < 0.5 m/s, tilt below 10 deg) of m (a + g) / (cos phi cos theta
+    sum f), the force the vehicle needed over the force the thrust curve gives. The first
+    hover is taken because a later fault makes the autopilot command more thrust than the
+    healthy rotors would need. {"scale": 1.0} and no window when the log has no such hover
+    or calibration is off."""
+    if rule.calibration <= 0:
+        return {"scale": 1.0, "source": "off"}
+    a, _ = vertical_force(time, x, f, mass, gravity, rule.window)
+    tilt = np.radians(10.0)
+    lift = np.cos(x[:, 0]) * np.cos(x[:, 1]) * f.sum(axis=1)
+    above = x[:, 3] > x[np.argmax(valid), 3] + 1.0  # out of ground effect: 1 m above take-off
+    hover = (
+        valid
+        & above
+        & (np.abs(x[:, 7]) < 0.5)
+        & (np.abs(x[:, 0]) < tilt)
+        & (np.abs(x[:, 1]) < tilt)
+        & (lift > 0.5 * mass * gravity)
+    )
+    rows = np.flatnonzero(hover)
+    if rows.size == 0:
+        return {"scale": 1.0, "source": "no hover in the log"}
+    rows = rows[time[rows] < time[rows[0]] + rule.calibration]
+    scale = float(np.median(mass * (a[rows] + gravity) / lift[rows]))
+    return {
+        "scale": scale,
+        "source": "first hover",
+        "window": [float(time[rows[0]]), float(time[rows[-1]])],
+        "rows": int(rows.size),
+    }
+
+
+def common_thrust_scale(k: np.ndarray, valid: np.ndarray, rows: int) -> np.ndarray:
+    """The thrust scale all rotors share at each row (model error: climb inflow and drag, a
+    battery sagging, a curve off by a few per cent), from a first estimate of their health k:
+    the upper median over the rotors (the ceil(m/2)-th largest k, which a fault of fewer than
+    half the rotors does not move), then the median of the last `rows` rows (a common drop
+    must last that long, a rotor's transient does not). 1 outside the assessable rows."""
+    m = k.shape[1]
+    upper = np.sort(np.nan_to_num(k, nan=1.0), axis=1)[:, m - (m + 1) // 2]
+    upper[~valid] = 1.0
+    rows = max(1, rows) | 1  # odd: a trailing window of exactly `rows` rows
+    return median_filter(upper, size=rows, origin=(rows - 1) // 2, mode="nearest")
+
+
+# ---------------------------------------------------------------- events
+
+
+def healthy_scatter(k: np.ndarray, valid: np.ndarray) -> float:
+    """The log's own scatter of a healthy rotor's health about 1 that the filter's covariance
+    does not know (model error): from the upper quartile of the loss 1 - k over every rotor's
+    assessable rows, q75 / 0.674, the standard deviation of a normal error whose half above
+    1 the health fit clips. Faults, a minority of rotor-time, barely move the quartile."""
+    loss = (1.0 - k)[valid]
+    loss = loss[np.isfinite(loss)]
+    if loss.size == 0:
+        return 0.0
+    return float(np.quantile(loss, 0.75) / 0.674)
+
+
+def _cusum_events(
+    time: np.ndarray, loss: np.ndarray, sigma: np.ndarray, ok: np.ndarray, rule: EventRule
+) -> list[tuple[int, int, bool]]:
+    """(onset row, end row, still active) of one rotor's events by a two-sided CUSUM in time
+    units (fault_events); `ok` False rows break the data: an event active there stays open
+    with that row as its end."""
+    n = len(time)
+    dt = np.diff(time, append=time[-1])
+    ref = 0.5 * rule.min_loss
+    events: list[tuple[int, int, bool]] = []
+    g, zero, onset, active, total, count = 0.0, 0, 0, False, 0.0, 0
+    for i in range(n):
+        if not ok[i]:
+            if active:
+                events.append((onset, i, True))
+            g, zero, active = 0.0, i + 1, False
+            continue
+        if active:
+            total, count = total + loss[i], count + 1
+            step = 0.5 * total / count - loss[i]  # evidence of a return below half the level
+        else:
+            step = loss[i] - ref  # evidence of a loss above min_loss / 2
+        g = max(0.0, g + step / sigma[i] * dt[i])
+        if g == 0.0:
+            zero = i + 1
+        elif g > rule.evidence:
+            if active:
+                events.append((onset, zero, False))
+            else:
+                onset = zero
+                total, count = float(np.sum(loss[onset : i + 1])), i + 1 - onset
+            active, g, zero = not active, 0.0, i + 1
+    if active:
+        events.append((onset, n, True))
+    return events
+
+
+def fault_events(
+    time: np.ndarray,
+    k: np.ndarray,
+    k_std: np.ndarray,
+    valid: np.ndarray,
+    stretches: list[Stretch],
+    rule: EventRule,
+) -> list[dict[str, Any]]:
+    """Fault events of each rotor (1-based) in onset order, from its health k and standard
+    deviation k_std (NaN: no information) on the assessable rows (`valid`).
+
+    The rule (docs/method.md §9.5) is Page's two-sided CUSUM on the loss 1 - k, normalised by
+    sigma = sqrt(k_std^2 + s^2), s the log's healthy scatter (`healthy_scatter`), and summed
+    in time so that the log's rate does not change it: the evidence of a fault grows by
+    (loss - min_loss / 2) / sigma per second and starts an event when it exceeds `evidence`;
+    the onset is the CUSUM's change-point estimate, the last row at which the evidence was
+    zero. Inside an event the evidence of a return grows by (level / 2 - loss) / sigma per
+    second, level the mean loss so far; the end is again the last row where it was zero. The
+    health is the median k over the event, its interval that -+ z times the median sigma. An
+    event ends "recovered" inside the data, "control lost" or "landed" where the hover model
+    stops holding while it is active, "log ended" at the end of the data."""
+    n, m = k.shape
+    scale = healthy_scatter(k, valid)
+    sigma = np.sqrt(np.nan_to_num(k_std, nan=np.inf) ** 2 + scale**2)
+    stop_reason = {s.start: s.reason for s in stretches}
+    events: list[dict[str, Any]] = []
+    for rotor in range(m):
+        loss = 1.0 - k[:, rotor]
+        ok = valid & np.isfinite(loss)
+        for a, b, open_ in _cusum_events(time, loss, sigma[:, rotor], ok, rule):
+            level = float(np.median(k[a:b, rotor]))
+            half = rule.z * float(np.median(sigma[a:b, rotor]))
+            if not open_:
+                ended, end = "recovered", float(time[b])
+            elif b in stop_reason:
+                ended = "landed" if stop_reason[b] == GROUND else "control lost"
+                end = float(time[b])
+            else:
+                ended, end = "log ended", None
+            events.append(
+                {
+                    "rotor": rotor + 1,
+                    "onset": float(time[a]),
+                    "end": end,
+                    "ended": ended,
+                    "health": level,
+                    "health_low": max(0.0, level - half),
+                    "health_high": min(1.0, level + half),
+                }
+            )
+    return sorted(events, key=lambda e: (e["onset"], e["rotor"]))
