@@ -75,9 +75,9 @@ def outside_hover_model(
     a, excess = vertical_force(time, x, f, mass, gravity, rule.window)
     limit = np.radians(rule.attitude_limit)
     reasons = np.full(len(time), "", dtype=object)
-    reasons[a < -rule.free_fall * gravity] = FREE_FALL
+    reasons[excess > rule.ground_force] = GROUND  # tilted thrust looks like ground: last word
+    reasons[a < -rule.free_fall * gravity] = FREE_FALL  # to the attitude
     reasons[(np.abs(x[:, 0]) > limit) | (np.abs(x[:, 1]) > limit)] = ATTITUDE
-    reasons[excess > rule.ground_force] = GROUND
     out = reasons != ""
     edges = np.diff(np.concatenate([[0], out.astype(np.int8), [0]]))
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)

@@ -1,0 +1,144 @@
+"""quadcap.diagnosis on constructed flights whose truth is known by construction: where the
+hover model stops holding, the first hover's thrust scale, the common thrust scale, and the
+CUSUM event rule (onset, end, level, how an event ended)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from quadcap import diagnosis
+from quadcap.config import EventRule
+
+MASS, G, M = 1.4, 9.8, 4
+RULE = EventRule()
+
+
+def hover_flight(duration: float = 20.0, rate: float = 50.0):
+    """A level hover at 10 m: the four rotors carry the weight exactly."""
+    time = np.arange(0.0, duration, 1 / rate)
+    x = np.zeros((len(time), 8))
+    x[:, 3] = 10.0
+    f = np.full((len(time), M), MASS * G / M)
+    return time, x, f
+
+
+def test_a_level_hover_is_inside_the_hover_model():
+    time, x, f = hover_flight()
+    assert diagnosis.outside_hover_model(time, x, f, MASS, G, RULE) == []
+
+
+def test_tumble_free_fall_and_ground_are_found_with_their_reasons():
+    time, x, f = hover_flight(30.0)
+    roll = (time >= 5) & (time < 6)
+    x[roll, 0] = np.radians(75.0)  # rolled past the 60 deg limit, holding height
+    f[roll] /= np.cos(np.radians(75.0))
+    fall = (time >= 12) & (time < 13)
+    x[fall, 7] = -G * (time[fall] - 12)  # no force at all for a second: free fall
+    x[time >= 13, 7] = x[fall, 7][-1]  # then a steady descent
+    f[time >= 25] = 0.1 * MASS * G / M  # motors idle, the vehicle does not fall: on the ground
+    stretches = diagnosis.outside_hover_model(time, x, f, MASS, G, RULE)
+    reasons = [(s.reason, time[s.start]) for s in stretches]
+    assert reasons[0][0] == diagnosis.ATTITUDE and reasons[0][1] == pytest.approx(5.0)
+    assert reasons[1][0] == diagnosis.FREE_FALL
+    assert 11.7 <= reasons[1][1] <= 12.3  # the 0.5 s averaging window blurs the edge
+    assert reasons[-1][0] == diagnosis.GROUND
+    assert 24.7 <= reasons[-1][1] <= 25.01
+    mask = diagnosis.assessable(len(time), stretches)
+    assert mask[(time > 8) & (time < 10)].all() and not mask[time > 26].any()
+
+
+def test_short_returns_inside_the_limits_do_not_end_a_loss_of_control():
+    time, x, f = hover_flight(20.0)
+    for roll in ((time >= 5) & (time < 6), (time >= 6.5) & (time < 7)):  # back for 0.5 s
+        x[roll, 0] = np.radians(70.0)  # (< regain, 2 s), holding height
+        f[roll] /= np.cos(np.radians(70.0))
+    (stretch,) = diagnosis.outside_hover_model(time, x, f, MASS, G, RULE)
+    assert time[stretch.start] == pytest.approx(5.0) and time[stretch.stop - 1] < 7.0
+
+
+def test_thrust_scale_of_the_first_hover():
+    time, x, f = hover_flight(30.0)
+    f *= 1 / 0.9  # the curve promises 11 % more thrust than the rotors give
+    f[time > 15] *= 1.3  # a later fault: the autopilot asks for more (not the calibration's)
+    x[time < 2, 3] = 5.0 * time[time < 2]  # take-off from 0 m (a climb at 5 m/s, no hover)
+    x[time < 2, 7] = 5.0
+    valid = np.ones(len(time), dtype=bool)
+    found = diagnosis.hover_thrust_scale(time, x, f, MASS, G, valid, RULE)
+    assert found["scale"] == pytest.approx(0.9, rel=1e-9)
+    assert found["window"][1] - found["window"][0] == pytest.approx(RULE.calibration, abs=0.05)
+    x[:, 3] = 0.5  # never 1 m above take-off: no hover to calibrate on
+    assert diagnosis.hover_thrust_scale(time, x, f, MASS, G, valid, RULE)["scale"] == 1.0
+
+
+def test_common_scale_follows_a_shared_drop_and_ignores_one_rotor():
+    n = 1000
+    k = np.ones((n, M))
+    k[200:600] *= 0.85  # all rotors together: model error
+    k[400:800, 1] = 0.3  # one rotor's fault on top
+    valid = np.ones(n, dtype=bool)
+    c = diagnosis.common_thrust_scale(k, valid, 25)
+    assert np.allclose(c[230:600], 0.85) and np.allclose(c[630:], 1.0)
+    assert np.allclose(c[:200], 1.0)  # trailing: nothing before the drop
+
+
+def _events(k, k_std=None, valid=None, stretches=(), rate=100.0):
+    time = np.arange(len(k)) / rate
+    k_std = np.full_like(k, 0.02) if k_std is None else k_std
+    valid = np.ones(len(k), dtype=bool) if valid is None else valid
+    return time, diagnosis.fault_events(time, k, k_std, valid, list(stretches), RULE)
+
+
+def test_cusum_events_onset_end_level_against_the_construction():
+    rng = np.random.default_rng(3)
+    n = 4000  # 40 s at 100 Hz
+    k = np.clip(1 + 0.03 * rng.standard_normal((n, M)), 0, 1)
+    k[1000:2000, 0] = 0.4 + 0.03 * rng.standard_normal(1000)  # 10-20 s, level 0.4
+    k[3000:, 2] = 0.0  # from 30 s to the end: total loss
+    time, events = _events(k)
+    assert [(e["rotor"], e["ended"]) for e in events] == [(1, "recovered"), (3, "log ended")]
+    first, second = events
+    assert first["onset"] == pytest.approx(10.0, abs=0.05)
+    assert first["end"] == pytest.approx(20.0, abs=0.05)
+    assert first["health"] == pytest.approx(0.4, abs=0.02)
+    assert first["health_low"] < 0.4 < first["health_high"]
+    assert second["onset"] == pytest.approx(30.0, abs=0.02) and second["end"] is None
+
+
+def test_noise_dips_and_losses_below_min_loss_make_no_event():
+    n = 3000
+    k = np.ones((n, M))
+    k[500:2500, 0] = 1 - 0.5 * RULE.min_loss  # a loss at the CUSUM's reference: no drift
+    k[2700:2710, 1] = 0.7  # 0.1 s dip of 0.3: (0.3 - 0.15) / 0.02 * 0.1 s < 1 s of evidence
+    assert _events(k)[1] == []
+
+
+def test_an_event_active_at_a_loss_of_control_ends_there():
+    n = 2000
+    k = np.ones((n, M))
+    k[1000:, 0] = 0.0  # the fault at 10 s
+    valid = np.ones(n, dtype=bool)
+    valid[1030:] = False  # control lost 0.3 s later
+    stretch = diagnosis.Stretch(1030, n, diagnosis.ATTITUDE)
+    time, (event,) = _events(k, valid=valid, stretches=[stretch])
+    assert event["rotor"] == 1 and event["ended"] == "control lost"
+    assert event["onset"] == pytest.approx(10.0, abs=0.011)
+    assert event["end"] == pytest.approx(time[1030])
+    assert event["health"] == pytest.approx(0.0)
+
+
+def test_detection_time_of_a_total_loss_is_the_evidence_over_its_drift():
+    """The CUSUM alarms when (loss - min_loss/2) / sigma summed over time passes `evidence`:
+    for a total loss with sigma = s (the healthy scatter, here from the noise), after
+    evidence * s / (1 - min_loss / 2) seconds."""
+    n = 2000
+    rng = np.random.default_rng(0)
+    k = np.clip(1 + 0.05 * rng.standard_normal((n, M)), 0, 1)
+    k[1000:, 0] = 0.0
+    valid = np.ones(n, dtype=bool)
+    valid[1000 + 30 :] = False  # 0.3 s of data after the fault
+    stretch = diagnosis.Stretch(1030, n, diagnosis.ATTITUDE)
+    _, events = _events(k, k_std=np.zeros_like(k), valid=valid, stretches=[stretch])
+    s = diagnosis.healthy_scatter(k, valid)
+    assert s == pytest.approx(0.05, rel=0.15)
+    assert RULE.evidence * s / (1 - RULE.min_loss / 2) < 0.3  # within the 0.3 s of data
+    assert [e["rotor"] for e in events] == [1]
