@@ -15,10 +15,16 @@ void smooth(const FaultEkf& model, std::vector<FilterRecord>& records) {
         model.prior(r.estimate, r.covariance, r.command, x_prior, p_prior);
         const Covariance f = model.transition(r.estimate, r.command);
         // C^T = P_p^-1 F P_i|i (P_p and P_i|i symmetric).
-        const Covariance gain_t = p_prior.ldlt().solve(f * r.covariance);
+        Covariance gain_t;
+        gain_t.noalias() = f * r.covariance;
+        Eigen::LLT<Covariance> llt(p_prior);
+        llt.solveInPlace(gain_t);
         const Covariance gain = gain_t.transpose();
-        r.estimate += gain * (next.estimate - x_prior);
-        const Covariance p = r.covariance + gain * (next.covariance - p_prior) * gain_t;
+        r.estimate.noalias() += gain * (next.estimate - x_prior);
+        Covariance t;
+        t.noalias() = gain * (next.covariance - p_prior);
+        Covariance p = r.covariance;
+        p.noalias() += t * gain_t;
         r.covariance = 0.5 * (p + p.transpose());
     }
 }
