@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from quadcap import _core, cluster, diagnosis, flightlog, interrupt
+from quadcap.airframe import STATES
 from quadcap.config import Config, measure_units
 from quadcap.flightlog import FlightLog
 from quadcap.formats import replay as replay_format
@@ -254,6 +255,7 @@ def summarise(
         "command_topic": flight.command_topic,
         "thrust": flight.thrust_info,
         "thrust_scale": calibration,
+        "reference": _reference_used(flight, valid),
         "estimate": "smoothed" if smoothed else "causal",
         "epsilon": run.plan.epsilon,
         "epsilon_source": run.plan.epsilon_source,
@@ -273,6 +275,16 @@ def summarise(
     }
 
 
+def _reference_used(flight: FlightLog, valid: np.ndarray) -> str:
+    """Which x_ref P was taken against (docs/method.md §9.4)."""
+    reference = getattr(flight, "reference", None)
+    if reference is None or not np.isfinite(reference[valid]).any():
+        return "level flight"
+    states = np.isfinite(reference[valid]).any(axis=0)
+    names = ", ".join(name for name, logged in zip(STATES, states, strict=True) if logged)
+    return f"logged set-points ({names}), else level flight"
+
+
 def format_summary(summary: dict[str, Any]) -> str:
     log = summary["log"]
     w = summary["window"]
@@ -283,6 +295,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"{1 / summary['dt']:.0f} Hz, {summary['estimate']} estimate",
         f"  thrust scale            {scale['scale']:.3f} ({scale['source']}"
         + (f" {scale['window'][0]:.1f}-{scale['window'][1]:.1f} s)" if "window" in scale else ")"),
+        f"  P against               {summary['reference']}",
     ]
     if not summary["events"]:
         lines.append("  no fault events")
