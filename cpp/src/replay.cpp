@@ -66,9 +66,12 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     std::vector<FilterRecord> records(spec.smooth ? static_cast<std::size_t>(n) : 0);
 
     const Effectiveness bf = spec.B_f;
-    FaultAssessment assessment(spec.body, bf, spec.f_max, spec.ekf, spec.dt, spec.guard_fraction,
+    auto make_assessment = [&]() {
+        return FaultAssessment(spec.body, bf, spec.f_max, spec.ekf, spec.dt, spec.guard_fraction,
                                spec.tie_break, spec.fit, spec.margin, spec.epsilon,
                                spec.capability_from_exact);
+    };
+    FaultAssessment assessment = make_assessment();
     assessment.reset(measured.row(0).transpose());
     auto assess = [&](Eigen::Index row) {
         assessment.assess_margin();
@@ -130,21 +133,20 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
         records.resize(spec.smooth ? static_cast<std::size_t>(rows) : 0);
     }
 
-    out.x_smooth.resize(spec.smooth ? rows : 0, 8);
-    out.d_smooth.resize(spec.smooth ? rows : 0, 4);
-    out.k_smooth.resize(spec.smooth ? rows : 0, m);
-    out.k_std_smooth.resize(spec.smooth ? rows : 0, m);
-    out.capability_smooth.resize(spec.smooth ? rows : 0);
-    out.rho_fit_smooth.resize(spec.smooth ? rows : 0);
-    out.rho_exact_smooth.resize(spec.smooth ? rows : 0);
+    const Eigen::Index smoothed_rows = spec.smooth ? rows : 0;
+    out.x_smooth.resize(smoothed_rows, 8);
+    out.d_smooth.resize(smoothed_rows, 4);
+    out.k_smooth.resize(smoothed_rows, m);
+    out.k_std_smooth.resize(smoothed_rows, m);
+    out.capability_smooth.resize(smoothed_rows);
+    out.rho_fit_smooth.resize(smoothed_rows);
+    out.rho_exact_smooth.resize(smoothed_rows);
     if (!spec.smooth) return out;
 
     smooth(assessment.filter_model(), records);
     // The assessment at the smoothed estimate: a second FaultAssessment for its own k series
     // (the fit's warm start and tie-break follow the smoothed d) and margin evaluator.
-    FaultAssessment smoothed(spec.body, bf, spec.f_max, spec.ekf, spec.dt, spec.guard_fraction,
-                             spec.tie_break, spec.fit, spec.margin, spec.epsilon,
-                             spec.capability_from_exact);
+    FaultAssessment smoothed = make_assessment();
     smoothed.reset(records[0].estimate.head<8>());
     for (Eigen::Index j = 0; j < rows; ++j) {
         if ((j & 1023) == 1023) cancel::check();

@@ -48,9 +48,6 @@ public:
                Covariance& p_prior) const;
     // The transition Jacobian F = I + dt G at (x, u_c), dense (predict() uses its sparsity).
     Covariance transition(const Augmented& x, const Control& u_c) const;
-    // Per-step process noise: the diagonal of Q (zero on the angles and h, then p, q, r, v_h,
-    // then R_d on d).
-    const Augmented& process_noise() const { return q_diag_; }
 
 private:
     RigidBody body_;

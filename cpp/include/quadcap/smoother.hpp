@@ -20,7 +20,7 @@ struct FilterRecord {
 // Replaces each record's posterior by the smoothed estimate X_i|N and covariance P_i|N, from
 // the last record back to the first (the last is its own smoothed estimate; its command is not
 // used). With x_p, P_p the prior of step i+1 from record i and F its transition Jacobian:
-//   C = P_i|i F^T P_p^-1              (an LDLT solve, P_p symmetric positive definite)
+//   C = P_i|i F^T P_p^-1              (a Cholesky solve, P_p symmetric positive definite)
 //   X_i|N = X_i|i + C (X_i+1|N - x_p)
 //   P_i|N = P_i|i + C (P_i+1|N - P_p) C^T, symmetrised.
 // `model` is the filter that produced the records (its dt, body and noise); checks for
