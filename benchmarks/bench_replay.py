@@ -10,39 +10,21 @@ Short on purpose (the machine is shared): the NumPy port runs only the first ste
 
 from __future__ import annotations
 
-import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
+from long_log import arguments, long_log  # first: puts tests/ on the path
+from quadcap import _core, flightlog, replay
+from quadcap.scenario import exact_margin_table
+from reference_replay import replay_reference
 from timing import best_of
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from quadcap import _core, flightlog, replay  # noqa: E402
-from quadcap.config import parse_config  # noqa: E402
-from quadcap.scenario import exact_margin_table, plan, simulate  # noqa: E402
-from quadcap.schema import packaged_config, read_yaml  # noqa: E402
-from reference_replay import replay_reference  # noqa: E402
-from synthetic_log import LogPlan, write_log  # noqa: E402
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--minutes", type=float, default=4.0)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--baseline-steps", type=int, default=1500)
-    args = ap.parse_args()
-
-    data = read_yaml(packaged_config("px4-quadx"))
-    data["sim"]["duration"] = args.minutes * 60
-    data["faults"] = [{"rotor": 2, "step": {"at": 60.0, "to": 0.7}}]
-    config = parse_config(data)
-    run = simulate(config, seed=1)
-    p = plan(config)
+    args = arguments()
     with tempfile.TemporaryDirectory() as tmp:
-        ulg, _ = write_log(run, LogPlan(seed=1), Path(tmp))
+        config, p, ulg = long_log(args.minutes, Path(tmp))
         out = Path(tmp) / "replay.h5"
 
         def end_to_end() -> None:
@@ -56,6 +38,7 @@ def main() -> None:
         align = best_of(lambda: flightlog.align(raw, config.log, config.airframe.f_max), 3)[0]
         flight = flightlog.align(raw, config.log, config.airframe.f_max)
         spec = replay.build_spec(p, flight.dt)
+        spec.smooth = False  # the causal loop, as its NumPy port (bench_smoother: the rest)
         loop = best_of(lambda: _core.run_replay(spec, flight.x, flight.f), args.repeats)[0]
         rep = replay.assess(p, flight)
         write = best_of(lambda: replay.write_results(rep, out), args.repeats)[0]

@@ -11,42 +11,23 @@ The NumPy port runs only the first steps (the machine is shared).
 
 from __future__ import annotations
 
-import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from long_log import arguments, long_log  # first: puts tests/ on the path
+from quadcap import _core, flightlog, replay
+from quadcap.formats import replay as fmt
+from reference_loop import Reference
+from reference_replay import replay_reference, rts
 from timing import best_of
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from quadcap import _core, flightlog, replay  # noqa: E402
-from quadcap.config import parse_config  # noqa: E402
-from quadcap.formats import replay as fmt  # noqa: E402
-from quadcap.scenario import plan, simulate  # noqa: E402
-from quadcap.schema import packaged_config, read_yaml  # noqa: E402
-from reference_loop import Reference  # noqa: E402
-from reference_replay import replay_reference, rts  # noqa: E402
-from synthetic_log import LogPlan, write_log  # noqa: E402
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--minutes", type=float, default=4.0)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--baseline-steps", type=int, default=1500)
-    args = ap.parse_args()
-
-    data = read_yaml(packaged_config("px4-quadx"))
-    data["sim"]["duration"] = args.minutes * 60
-    data["faults"] = [{"rotor": 2, "step": {"at": 60.0, "to": 0.7}}]
-    config = parse_config(data)
-    run = simulate(config, seed=1)
-    p = plan(config)
+    args = arguments()
     with tempfile.TemporaryDirectory() as tmp:
-        ulg, _ = write_log(run, LogPlan(seed=1), Path(tmp))
+        config, p, ulg = long_log(args.minutes, Path(tmp))
         out = Path(tmp) / "replay.h5"
         flight = flightlog.align(flightlog.read_raw(ulg), config.log, config.airframe.f_max)
         spec = replay.build_spec(p, flight.dt)
@@ -107,35 +88,11 @@ def main() -> None:
 
 def write_arrays(out: Path, flight, config, result) -> None:
     """The replay file of one C++ result (formats.replay), every series the result holds."""
-    arrays = {
-        fmt.MEASURED_X: flight.x,
-        fmt.ESTIMATE_X: result.x_hat,
-        fmt.ESTIMATE_D: result.d_hat,
-        fmt.ESTIMATE_K: result.k_hat,
-        fmt.ESTIMATE_K_STD: result.k_std,
-        fmt.ESTIMATE_INNOVATION: result.innovation,
-        fmt.ESTIMATE_INNOVATION_VARIANCE: result.innovation_variance,
-        fmt.COMMAND_F: flight.f,
-        fmt.P: result.capability,
-        fmt.RHO_FIT: result.rho_fit,
-        fmt.RHO_EXACT: result.rho_exact,
-    }
-    if len(result.capability_smooth):
-        arrays.update(
-            {
-                fmt.SMOOTHED_X: result.x_smooth,
-                fmt.SMOOTHED_D: result.d_smooth,
-                fmt.SMOOTHED_K: result.k_smooth,
-                fmt.SMOOTHED_K_STD: result.k_std_smooth,
-                fmt.SMOOTHED_P: result.capability_smooth,
-                fmt.SMOOTHED_RHO_FIT: result.rho_fit_smooth,
-                fmt.SMOOTHED_RHO_EXACT: result.rho_exact_smooth,
-            }
-        )
+    arrays = {fmt.MEASURED_X: flight.x, **replay.result_arrays(result), fmt.COMMAND_F: flight.f}
     fmt.write(
         out,
         time=flight.time,
-        arrays={k: np.asarray(v) for k, v in arrays.items()},
+        arrays=arrays,
         command=flight.command,
         command_topic=flight.command_topic,
         identity=flight.identity,

@@ -309,26 +309,8 @@ def test_replay_file_holds_the_new_series(quad_step, tmp_path):
     import h5py
 
     config, flight, result, _, _ = quad_step
-    arrays = {
-        fmt.MEASURED_X: flight.x,
-        fmt.ESTIMATE_X: result.x_hat,
-        fmt.ESTIMATE_D: result.d_hat,
-        fmt.ESTIMATE_K: result.k_hat,
-        fmt.ESTIMATE_K_STD: result.k_std,
-        fmt.ESTIMATE_INNOVATION: result.innovation,
-        fmt.ESTIMATE_INNOVATION_VARIANCE: result.innovation_variance,
-        fmt.COMMAND_F: flight.f,
-        fmt.P: result.capability,
-        fmt.RHO_FIT: result.rho_fit,
-        fmt.RHO_EXACT: result.rho_exact,
-        fmt.SMOOTHED_X: result.x_smooth,
-        fmt.SMOOTHED_D: result.d_smooth,
-        fmt.SMOOTHED_K: result.k_smooth,
-        fmt.SMOOTHED_K_STD: result.k_std_smooth,
-        fmt.SMOOTHED_P: result.capability_smooth,
-        fmt.SMOOTHED_RHO_FIT: result.rho_fit_smooth,
-        fmt.SMOOTHED_RHO_EXACT: result.rho_exact_smooth,
-    }
+    arrays = {fmt.MEASURED_X: flight.x, **replay.result_arrays(result), fmt.COMMAND_F: flight.f}
+    assert {*replay.CAUSAL_SERIES, *replay.SMOOTHED_SERIES} <= set(arrays)
     out = tmp_path / "r.h5"
     fmt.write(
         out,

@@ -78,15 +78,12 @@ def outside_hover_model(
     reasons[excess > rule.ground_force] = GROUND  # tilted thrust looks like ground: last word
     reasons[a < -rule.free_fall * gravity] = FREE_FALL  # to the attitude
     reasons[(np.abs(x[:, 0]) > limit) | (np.abs(x[:, 1]) > limit)] = ATTITUDE
-    out = reasons != ""
-    edges = np.diff(np.concatenate([[0], out.astype(np.int8), [0]]))
-    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     stretches: list[Stretch] = []
-    for a0, b0 in zip(starts, stops, strict=True):
+    for a0, b0 in runs(reasons != ""):
         if stretches and time[a0] - time[stretches[-1].stop - 1] < rule.regain:
-            stretches[-1] = Stretch(stretches[-1].start, int(b0), stretches[-1].reason)
+            stretches[-1] = Stretch(stretches[-1].start, b0, stretches[-1].reason)
         else:
-            stretches.append(Stretch(int(a0), int(b0), str(reasons[a0])))
+            stretches.append(Stretch(a0, b0, str(reasons[a0])))
     return stretches
 
 
@@ -239,7 +236,7 @@ def fault_events(
     health is the median k over the event, its interval that -+ z times the median sigma. An
     event ends "recovered" inside the data, "control lost" or "landed" where the hover model
     stops holding while it is active, "log ended" at the end of the data."""
-    n, m = k.shape
+    m = k.shape[1]
     scale = healthy_scatter(k, valid)
     sigma = np.sqrt(np.nan_to_num(k_std, nan=np.inf) ** 2 + scale**2)
     stop_reason = {s.start: s.reason for s in stretches}

@@ -554,8 +554,9 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     x[:, 3] = np.interp(time, t_pos, vert[:, 0])
     x[:, 7] = np.interp(time, t_pos, vert[:, 1])
 
-    # Zero-order hold: row i gets the last command logged at or before time[i].
-    hold = np.searchsorted(t_cmd, time, side="right") - 1
+    # Zero-order hold: row i gets the last command logged at or before time[i] (the clock
+    # starts at or after the first command, so no row is before it).
+    held = _hold(time, t_cmd, raw)
     window = raw[(t_cmd >= first) & (t_cmd <= last)]
     distinct = [np.unique(c[np.isfinite(c)]).size for c in window.T]
     active = np.flatnonzero(np.array(distinct) > DRIVEN_VALUES)
@@ -567,7 +568,7 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
         )
     command = np.empty((n, m))
     for j, rotor in enumerate(settings.motors):
-        command[:, rotor - 1] = raw[hold, j]
+        command[:, rotor - 1] = held[:, j]
 
     info: dict[str, Any] = {"model": settings.thrust.model}
     if command_topic == "actuator_outputs":

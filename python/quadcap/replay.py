@@ -42,13 +42,7 @@ from quadcap.schema import ConfigError, check_number
 def intervals(time: np.ndarray, mask: np.ndarray) -> list[list[float]]:
     """[start, end] of each run of True in mask (end: the first False after it, or the last
     time)."""
-    mask = np.asarray(mask, dtype=bool)
-    edges = np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8))
-    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    return [
-        [float(time[a]), float(time[b] if b < len(time) else time[-1])]
-        for a, b in zip(starts, stops, strict=True)
-    ]
+    return [[float(time[a]), float(time[min(b, len(time) - 1)])] for a, b in diagnosis.runs(mask)]
 
 
 # ---------------------------------------------------------------- C++ objects
@@ -108,46 +102,48 @@ ROWS_AT_LEAST = 2  # an assessable stretch shorter than this is left unassessed
 COMMON_WINDOW = 0.5  # s, the trailing window of the common thrust scale (diagnosis)
 
 
+# The series of a core ReplayResult by formats.replay key; the smoothed ones are empty when the
+# spec asked for none.
+CAUSAL_SERIES = {
+    replay_format.ESTIMATE_X: "x_hat",
+    replay_format.ESTIMATE_D: "d_hat",
+    replay_format.ESTIMATE_K: "k_hat",
+    replay_format.ESTIMATE_K_STD: "k_std",
+    replay_format.ESTIMATE_INNOVATION: "innovation",
+    replay_format.ESTIMATE_INNOVATION_VARIANCE: "innovation_variance",
+    replay_format.P: "capability",
+    replay_format.RHO_FIT: "rho_fit",
+    replay_format.RHO_EXACT: "rho_exact",
+}
+SMOOTHED_SERIES = {
+    replay_format.SMOOTHED_X: "x_smooth",
+    replay_format.SMOOTHED_D: "d_smooth",
+    replay_format.SMOOTHED_K: "k_smooth",
+    replay_format.SMOOTHED_K_STD: "k_std_smooth",
+    replay_format.SMOOTHED_P: "capability_smooth",
+    replay_format.SMOOTHED_RHO_FIT: "rho_fit_smooth",
+    replay_format.SMOOTHED_RHO_EXACT: "rho_exact_smooth",
+}
+
+
+def result_arrays(result: Any) -> dict[str, np.ndarray]:
+    """The arrays of a `_core.run_replay` result by formats.replay key (the smoothed ones only
+    when it holds them)."""
+    names = dict(CAUSAL_SERIES)
+    if len(result.capability_smooth):
+        names.update(SMOOTHED_SERIES)
+    return {key: np.asarray(getattr(result, name)) for key, name in names.items()}
+
+
 def _core_arrays(
     p: Plan, flight: FlightLog, f: np.ndarray, rows: slice, smooth: bool
 ) -> tuple[dict, float]:
     """The C++ assessment of one assessable stretch of the clock: the arrays by formats.replay
     key and the time (s from the stretch's start) at which the estimate failed, or NaN."""
     spec = build_spec(p, flight.dt)
-    if hasattr(spec, "smooth"):
-        spec.smooth = smooth
-    reference = getattr(flight, "reference", None)  # set-points of P (NaN: level flight)
-    result = interrupt.call(
-        _core.run_replay,
-        spec,
-        flight.x[rows],
-        f[rows],
-        None if reference is None else reference[rows],
-    )
-    arrays = {
-        replay_format.ESTIMATE_X: np.asarray(result.x_hat),
-        replay_format.ESTIMATE_D: np.asarray(result.d_hat),
-        replay_format.ESTIMATE_K: np.asarray(result.k_hat),
-        replay_format.ESTIMATE_K_STD: np.asarray(result.k_std),
-        replay_format.ESTIMATE_INNOVATION: np.asarray(result.innovation),
-        replay_format.ESTIMATE_INNOVATION_VARIANCE: np.asarray(result.innovation_variance),
-        replay_format.P: np.asarray(result.capability),
-        replay_format.RHO_FIT: np.asarray(result.rho_fit),
-        replay_format.RHO_EXACT: np.asarray(result.rho_exact),
-    }
-    if len(result.capability_smooth):  # the spec asked for the smoothed estimate
-        arrays.update(
-            {
-                replay_format.SMOOTHED_X: np.asarray(result.x_smooth),
-                replay_format.SMOOTHED_D: np.asarray(result.d_smooth),
-                replay_format.SMOOTHED_K: np.asarray(result.k_smooth),
-                replay_format.SMOOTHED_K_STD: np.asarray(result.k_std_smooth),
-                replay_format.SMOOTHED_P: np.asarray(result.capability_smooth),
-                replay_format.SMOOTHED_RHO_FIT: np.asarray(result.rho_fit_smooth),
-                replay_format.SMOOTHED_RHO_EXACT: np.asarray(result.rho_exact_smooth),
-            }
-        )
-    return arrays, float(result.failure_time)
+    spec.smooth = smooth
+    result = interrupt.call(_core.run_replay, spec, flight.x[rows], f[rows], flight.reference[rows])
+    return result_arrays(result), float(result.failure_time)
 
 
 def _assess_stretches(
@@ -277,10 +273,9 @@ def summarise(
 
 def _reference_used(flight: FlightLog, valid: np.ndarray) -> str:
     """Which x_ref P was taken against (docs/method.md §9.4)."""
-    reference = getattr(flight, "reference", None)
-    if reference is None or not np.isfinite(reference[valid]).any():
+    states = np.isfinite(flight.reference[valid]).any(axis=0)
+    if not states.any():
         return "level flight"
-    states = np.isfinite(reference[valid]).any(axis=0)
     names = ", ".join(name for name, logged in zip(STATES, states, strict=True) if logged)
     return f"logged set-points ({names}), else level flight"
 
