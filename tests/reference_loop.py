@@ -138,7 +138,9 @@ class Reference:
         p = (np.eye(12) - gain @ h) @ p
         return xa, 0.5 * (p + p.T)
 
-    def rotor_health(self, k_prev: np.ndarray, d: np.ndarray, f_c: np.ndarray) -> np.ndarray:
+    def rotor_health(
+        self, k_prev: np.ndarray, d: np.ndarray, f_c: np.ndarray, p_dd: np.ndarray
+    ) -> np.ndarray:
         s = self
         guard = s.guard_fraction * self.f_max
         informative = f_c > guard
@@ -147,14 +149,16 @@ class Reference:
             k = k_prev.copy()
             k[informative] = np.clip(1 - lost[informative] / f_c[informative], 0, 1)
             return k
-        # min ||B_f diag(f_c) e - d||^2 + w^2 ||e - e_prev||^2 over e in [0, 1], held rotors fixed
+        # min (A e - d)^T W (A e - d) + w^2 ||e - e_prev||^2 over e in [0, 1], held rotors
+        # fixed, A = B_f diag(f_c), W = P_dd[0, 0] P_dd^-1 = U^T U (whitened rows U A)
         e_prev = 1 - k_prev
         a = self.bf * f_c
+        u = np.linalg.cholesky(p_dd[0, 0] * np.linalg.inv(p_dd)).T
         w = s.tie_break
         free = informative
         rhs = d - a[:, ~free] @ e_prev[~free]
-        big_a = np.vstack([a[:, free], w * np.eye(free.sum())])
-        big_b = np.concatenate([rhs, w * e_prev[free]])
+        big_a = np.vstack([u @ a[:, free], w * np.eye(free.sum())])
+        big_b = np.concatenate([u @ rhs, w * e_prev[free]])
         e = e_prev.copy()
         if free.any():
             e[free] = lsq_linear(big_a, big_b, bounds=(0, 1), method="bvls", tol=1e-14).x
@@ -249,7 +253,7 @@ class Reference:
             y = x + measurement_noise[i]
             xa, p = self.ekf_predict(xa, p, self.bf @ f_c, dt)
             xa, p = self.ekf_update(xa, p, y)
-            k_hat = self.rotor_health(k_hat, xa[8:], f_c)
+            k_hat = self.rotor_health(k_hat, xa[8:], f_c, p[8:, 8:])
             cap, rho_fit, rho_exact = self.assess(xa, k_hat)
         out = {key: np.array(v) for key, v in rec.items()}
         out["crash_time"] = np.array(crash_time)

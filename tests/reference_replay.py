@@ -41,15 +41,16 @@ def rts(ref: Reference, xs: np.ndarray, ps: np.ndarray, u_c: np.ndarray, dt: flo
 
 def k_std(ref: Reference, p_dd: np.ndarray, f_c: np.ndarray) -> np.ndarray:
     """sqrt(diag(M P_dd M^T)) of the health fit linearised at its solution: M = diag(1/f_c)
-    B_f^-1 (four rotors), else (A^T A + w^2 I)^-1 A^T with A = B_f diag(f_c) over the rotors
-    the guard does not hold; held rotors NaN."""
+    B_f^-1 (four rotors), else (A^T W A + w^2 I)^-1 A^T W with A = B_f diag(f_c) over the rotors
+    the guard does not hold and W = P_dd[0, 0] P_dd^-1; held rotors NaN."""
     free = f_c > ref.guard_fraction * ref.f_max
     out = np.full(ref.m, np.nan)
     if ref.separable:
         m = np.linalg.inv(ref.bf) / f_c[:, None]
     else:
         a = ref.bf[:, free] * f_c[free]
-        m = np.linalg.solve(a.T @ a + ref.tie_break**2 * np.eye(free.sum()), a.T)
+        wa = p_dd[0, 0] * np.linalg.solve(p_dd, a)
+        m = np.linalg.solve(a.T @ wa + ref.tie_break**2 * np.eye(free.sum()), wa.T)
         m_full = np.full((ref.m, 4), np.nan)
         m_full[free] = m
         m = m_full
@@ -102,7 +103,7 @@ def replay_reference(
         innovation[i + 1] = measured[i + 1] - xa[:8]
         variance[i + 1] = np.diag(p)[:8] + ref.r
         xa, p = ref.ekf_update(xa, p, measured[i + 1])
-        k_hat = ref.rotor_health(k_hat, xa[8:], thrust[i])
+        k_hat = ref.rotor_health(k_hat, xa[8:], thrust[i], p[8:, 8:])
         std = k_std(ref, p[8:, 8:], thrust[i])
         cap, rho_fit, rho_exact = assess(xa, k_hat, i + 1)
     out = {k: np.array(v) for k, v in rec.items()}
@@ -116,7 +117,7 @@ def replay_reference(
     k_hat = np.ones(ref.m)
     for i in range(n):
         f_c = thrust[max(i - 1, 0)]  # the command k at t_i is fitted with (row 0: its own)
-        k_hat = ref.rotor_health(k_hat, xs[i, 8:], f_c)
+        k_hat = ref.rotor_health(k_hat, xs[i, 8:], f_c, ps[i, 8:, 8:])
         values = (xs[i, :8], xs[i, 8:], k_hat, k_std(ref, ps[i, 8:, 8:], f_c))
         for key, v in zip(KEYS, (*values, *assess(xs[i], k_hat, i)), strict=True):
             smoothed[key].append(np.copy(v))

@@ -154,7 +154,7 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
         f_c = thrust.row(j == 0 ? 0 : j - 1).transpose();
         const Control d = r.estimate.tail<4>();
         const State x = r.estimate.head<8>();
-        smoothed.estimate_health(d, f_c);
+        smoothed.estimate_health(d, r.covariance.bottomRightCorner<4, 4>(), f_c);
         smoothed.assess_margin();
         smoothed.assess_capability(reference_at(reference, j, x), x);
         out.x_smooth.row(j) = x.transpose();

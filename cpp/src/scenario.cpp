@@ -51,7 +51,20 @@ void RotorHealthEstimator::reset() {
     bounds_.fill(kAtLower);  // healthy: every e_i = 1 - k_i at its lower bound 0
 }
 
-const RotorVector& RotorHealthEstimator::update(const Control& d, const RotorVector& f_c) {
+namespace {
+
+// W = P_dd(T,T) P_dd^-1 (RotorHealthEstimator), or I when P_dd is not positive definite.
+Eigen::Matrix4d fit_weight(const Eigen::Matrix4d& p_dd) {
+    Eigen::LLT<Eigen::Matrix4d> llt(p_dd);
+    if (llt.info() != Eigen::Success || !(p_dd(0, 0) > 0.0)) return Eigen::Matrix4d::Identity();
+    const Eigen::Matrix4d w = p_dd(0, 0) * llt.solve(Eigen::Matrix4d::Identity());
+    return 0.5 * (w + w.transpose());
+}
+
+}  // namespace
+
+const RotorVector& RotorHealthEstimator::update(const Control& d, const RotorVector& f_c,
+                                                const Eigen::Matrix4d& p_dd) {
     const int m = static_cast<int>(bf_.cols());
     if (separable_) {
         const Eigen::Vector4d lost = bf_inverse_ * d;  // (I - K) f_c, N per rotor
@@ -59,13 +72,15 @@ const RotorVector& RotorHealthEstimator::update(const Control& d, const RotorVec
             if (f_c(i) > guard_(i)) k_(i) = std::clamp(1.0 - lost(i) / f_c(i), 0.0, 1.0);
         return k_;
     }
-    // e = 1 - k: minimise ||A e - d||^2 + w^2 ||e - e_prev||^2, A = B_f diag(f_c), e in [0, 1],
-    // that is 1/2 e^T M e - r^T e with M = A^T A + w^2 I (positive definite), r = A^T d + w^2 e_prev.
+    // e = 1 - k: minimise (A e - d)^T W (A e - d) + w^2 ||e - e_prev||^2, A = B_f diag(f_c),
+    // e in [0, 1], that is 1/2 e^T M e - r^T e with M = A^T W A + w^2 I (positive definite),
+    // r = A^T W d + w^2 e_prev.
     const Effectiveness a = bf_ * f_c.asDiagonal();
+    const Effectiveness wa = fit_weight(p_dd) * a;
     const RotorVector e_prev = RotorVector::Ones(m) - k_;
-    SmallMatrix normal = a.transpose() * a;
+    SmallMatrix normal = a.transpose() * wa;
     normal.diagonal().array() += tie_break_ * tie_break_;
-    const SmallVector rhs = a.transpose() * d + tie_break_ * tie_break_ * e_prev;
+    const SmallVector rhs = wa.transpose() * d + tie_break_ * tie_break_ * e_prev;
     SmallVector lo = SmallVector::Zero(m), hi = SmallVector::Ones(m);
     for (int i = 0; i < m; ++i)
         if (!(f_c(i) > guard_(i))) lo(i) = hi(i) = e_prev(i);  // held: fixed at the last value
@@ -97,10 +112,11 @@ RotorVector RotorHealthEstimator::standard_deviation(const Eigen::Matrix4d& p_dd
     if (nf == 0) return k_std;
     Free a(4, nf);
     for (int j = 0; j < nf; ++j) a.col(j) = bf_.col(free[j]) * f_c(free[j]);
-    Normal normal = a.transpose() * a;
+    const Free wa = fit_weight(p_dd) * a;
+    Normal normal = a.transpose() * wa;
     normal.diagonal().array() += tie_break_ * tie_break_;
     const Eigen::Matrix<double, Eigen::Dynamic, 4, 0, kLoopMaxRotors, 4> gain =
-        normal.ldlt().solve(a.transpose());  // M, nf x 4
+        normal.ldlt().solve(wa.transpose());  // M, nf x 4
     for (int j = 0; j < nf; ++j)
         k_std(free[j]) = std::sqrt(gain.row(j) * p_dd * gain.row(j).transpose());
     return k_std;
@@ -195,11 +211,12 @@ bool FaultAssessment::filter(const RotorVector& f_c, const Measurement& y) {
 }
 
 void FaultAssessment::estimate_health(const RotorVector& f_c) {
-    health_.update(ekf_.estimate().tail<4>(), f_c);
+    health_.update(ekf_.estimate().tail<4>(), f_c, ekf_.covariance().bottomRightCorner<4, 4>());
 }
 
-void FaultAssessment::estimate_health(const Control& d, const RotorVector& f_c) {
-    health_.update(d, f_c);
+void FaultAssessment::estimate_health(const Control& d, const Eigen::Matrix4d& p_dd,
+                                      const RotorVector& f_c) {
+    health_.update(d, f_c, p_dd);
 }
 
 void FaultAssessment::assess_margin() {

@@ -9,11 +9,13 @@ stretch).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from scipy.ndimage import median_filter
+from scipy.optimize import linprog
 
 from quadcap.config import EventRule
 
@@ -266,3 +268,40 @@ def fault_events(
                 }
             )
     return sorted(events, key=lambda e: (e["onset"], e["rotor"]))
+
+
+def sparsest_explanations(
+    a: np.ndarray, d: np.ndarray, spread: np.ndarray, max_size: int = 4
+) -> list[tuple[int, ...]]:
+    """The smallest sets of faulty rotors (0-based, sorted) that explain a wrench loss: d (4,
+    N and N m, rows [T, L, M, N]) is within +-spread per channel of A (1 - k) for some k in
+    [0, 1] that is 1 outside the set, A = B_f diag(f_c) (4 x m). [()] when d is within spread
+    of 0 (no fault needed); [] when no set of up to max_size rotors explains it.
+
+    This is the sparsity prior of docs/method.md §5.2 made explicit: few rotors fail at once, so
+    the least number of faulty rotors that the data allow is the diagnosis, and two or more sets
+    of that size are rotors the data cannot tell apart. Each set is one feasibility LP:
+    min t subject to |A_S e_S - d| <= t spread, 0 <= e_S <= 1, and it explains d if t <= 1."""
+    d, spread = np.asarray(d, float), np.maximum(np.asarray(spread, float), 1e-12)
+    if np.all(np.abs(d) <= spread):
+        return [()]
+    m = a.shape[1]
+    for size in range(1, min(max_size, m) + 1):
+        found = []
+        for subset in itertools.combinations(range(m), size):
+            a_s = a[:, subset] / spread[:, None]
+            scaled = d / spread
+            # variables (e_S, t): A_S e_S - t <= d and -A_S e_S - t <= -d, per channel
+            ones = np.ones((4, 1))
+            lp = linprog(
+                np.r_[np.zeros(size), 1.0],
+                A_ub=np.block([[a_s, -ones], [-a_s, -ones]]),
+                b_ub=np.r_[scaled, -scaled],
+                bounds=[(0.0, 1.0)] * size + [(0.0, None)],
+                method="highs",
+            )
+            if lp.status == 0 and lp.fun <= 1.0:
+                found.append(subset)
+        if found:
+            return found
+    return []

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from quadcap import _core, epsilon, fitting, interrupt, recovery
+from quadcap import _core, diagnosis, epsilon, fitting, interrupt, recovery
 from quadcap.airframe import Airframe
 from quadcap.config import DEFAULT_K_RANGE, SURROGATE, Config, Estimator, Fault, measure_units
 from quadcap.controller import lqr_gain, weights_or_default
@@ -29,6 +29,8 @@ from quadcap.schema import SEED_LIMIT, ConfigError
 # k_hat tracking is scored from this long after the fault onset (the filter's settling time).
 RMS_SETTLE = 0.5  # s
 ALTITUDE_ALARM = 1.0  # m, the altitude error the summary times
+ISOLATION_WINDOW = 0.5  # s, the run's last stretch that names the faulty rotors
+ISOLATION_Z = 3.0  # d_hat may differ from an explanation by this many of its standard deviations
 # Steps a run streaming to its file holds in memory at a time (about 0.4 kB each).
 CHUNK_STEPS = 16384
 
@@ -292,7 +294,10 @@ class Summary:
     """The run's summary, built a stretch of steps at a time: fault onset, first P = 0 at or
     after it, first altitude error > 1 m, the lead time between them, the RMS error of k_hat
     per rotor from onset + 0.5 s to the P = 0 time (or to the end of the run if P never
-    reaches 0 or reaches it sooner), and the crash time."""
+    reaches 0 or reaches it sooner), the crash time, and the faulty rotors: the sparsest sets
+    of rotors that explain the mean d_hat of the run's last ISOLATION_WINDOW to within
+    ISOLATION_Z of its scatter there (diagnosis.sparsest_explanations; more than one set: the
+    data cannot tell them apart)."""
 
     def __init__(self, p: Plan, seed: int) -> None:
         self.plan, self.seed = p, seed
@@ -302,6 +307,7 @@ class Summary:
         self.squares = np.zeros(p.config.airframe.rotor_count)  # squared k_hat errors, window
         self.count = 0
         self.last: Any = None  # the latest stretch: its end time and the run's crash
+        self.tail: tuple[np.ndarray, ...] = ()  # (time, d_hat, f_c) of the last window
 
     def window_end(self) -> float | None:
         """The P = 0 time when it ends the k_hat RMS window (None: the run's end does)."""
@@ -315,6 +321,14 @@ class Summary:
             return
         self.last = r
         c, onset = self.plan.config, self.onset
+        latest = (time, np.asarray(r.d_hat), np.asarray(r.f_c))
+        tail = (
+            [np.concatenate(pair) for pair in zip(self.tail, latest, strict=True)]
+            if self.tail
+            else latest
+        )
+        keep = tail[0] >= time[-1] - ISOLATION_WINDOW
+        self.tail = tuple(a[keep] for a in tail)
         start = onset if onset is not None else 0.0
         if self.p_zero is None:
             self.p_zero = first_time(time, (time >= start) & (np.asarray(r.capability) <= 0.0))
@@ -354,7 +368,16 @@ class Summary:
             "k_hat_rms_window": window,
             "crash_time": None if math.isnan(r.crash_time) else float(r.crash_time),
             "crash_reason": r.crash_reason or None,
+            "faulty_rotors": self.faulty_rotors(),
         }
+
+    def faulty_rotors(self) -> list[list[int]]:
+        """The sparsest explanations of the last window's d_hat, 1-based ([[]]: healthy)."""
+        _, d_hat, f_c = self.tail
+        a = self.plan.config.airframe.B_f * f_c.mean(axis=0)
+        spread = ISOLATION_Z * d_hat.std(axis=0)
+        sets = diagnosis.sparsest_explanations(a, d_hat.mean(axis=0), spread)
+        return [[i + 1 for i in s] for s in sets]
 
 
 def first_time(time: np.ndarray, mask: np.ndarray) -> float | None:
@@ -377,6 +400,15 @@ def format_summary(summary: dict[str, Any]) -> str:
     if summary["crash_reason"]:
         crash += f" ({summary['crash_reason']})"
     lead = summary["lead_time"]
+    sets = summary["faulty_rotors"]
+    if not sets:
+        faulty = "none of up to four rotors explains d_hat"
+    elif sets == [[]]:
+        faulty = "none"
+    else:
+        faulty = " or ".join("+".join(map(str, s)) for s in sets)
+        if len(sets) > 1:
+            faulty += " (the data cannot tell these apart)"
     lines = [
         f"{summary['airframe']}: {summary['duration']:.3f} s simulated, seed {summary['seed']}",
         f"  epsilon                 {summary['epsilon']:.4f} ({summary['epsilon_source']})",
@@ -386,6 +418,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"  lead time               {'n/a' if lead is None else f'{lead:.3f} s'}",
         f"  k_hat RMS error         {rms_text}",
         f"  crash                   {crash}",
+        f"  faulty rotors at end    {faulty}",
     ]
     return "\n".join(lines)
 

@@ -35,10 +35,13 @@ struct HealthSchedule {
 // Rotor health from the estimated fault vector (docs/method.md §5.2, paper eq. 23):
 // minimise ||B_f (I - K) f_c - d||^2 over k in [0, 1]^m.
 // - Four rotors with invertible B_f: separable, 1 - k_i = (B_f^-1 d)_i / f_c,i.
-// - Otherwise underdetermined: the tie-breaker adds tie_break^2 ||k - k_prev||^2 (N^2), so among
-//   the (near-)minimisers the one closest to the previous estimate wins, starting from healthy;
-//   a strictly convex bounded least-squares problem of m unknowns (box_qp, warm-started from the
-//   last step's solution and working set).
+// - Otherwise underdetermined: the residual is weighted by the inverse covariance of d,
+//   W = P_dd(T,T) P_dd^-1 (thrust-equivalent units, N^2: a channel the filter knows better counts
+//   more, and the thrust channel, whose estimate wanders with the altitude loop, less), and the
+//   tie-breaker adds tie_break^2 ||k - k_prev||^2 (N^2), so among the (near-)minimisers the one
+//   closest to the previous estimate wins, starting from healthy; a strictly convex bounded
+//   least-squares problem of m unknowns (box_qp, warm-started from the last step's solution and
+//   working set). Without a positive-definite P_dd, W = I.
 // A rotor commanded below guard_fraction * f_max carries no information about its health: its
 // estimate is held.
 class RotorHealthEstimator {
@@ -47,12 +50,13 @@ public:
     RotorHealthEstimator(const Effectiveness& bf, const RotorVector& f_max, double guard_fraction,
                          double tie_break);
     void reset();
-    const RotorVector& update(const Control& d, const RotorVector& f_c);
+    const RotorVector& update(const Control& d, const RotorVector& f_c,
+                              const Eigen::Matrix4d& p_dd);
     const RotorVector& estimate() const { return k_; }
     bool separable() const { return separable_; }
     // Standard deviation of k_hat from the covariance P_dd (4 x 4) of d, through the fit
     // linearised at its solution: with A = B_f diag(f_c) over the rotors the guard does not
-    // hold, the fit is k = 1 - M d + (terms free of d), M = (A^T A + tie_break^2 I)^-1 A^T
+    // hold, the fit is k = 1 - M d + (terms free of d), M = (A^T W A + tie_break^2 I)^-1 A^T W
     // (separable: M = diag(1/f_c) B_f^-1), so Cov(k) = M P_dd M^T and k_std = sqrt(diag).
     // The bounds [0, 1] are not part of the linearisation (the spread of the unclipped fit). A
     // held rotor carries no information: NaN.
@@ -105,8 +109,9 @@ public:
     bool filter(const RotorVector& f_c, const Measurement& y);
     // k_hat from d_hat and the command of the step just filtered.
     void estimate_health(const RotorVector& f_c);
-    // k_hat from a given fault vector (a smoothed one) and command, as estimate_health does.
-    void estimate_health(const Control& d, const RotorVector& f_c);
+    // k_hat from a given fault vector (a smoothed one) with its covariance, and command, as
+    // estimate_health does.
+    void estimate_health(const Control& d, const Eigen::Matrix4d& p_dd, const RotorVector& f_c);
     // The exact margin at k_hat from the facet table's certified candidate rows (NaN without a
     // table).
     void assess_margin();
