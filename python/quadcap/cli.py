@@ -40,6 +40,7 @@ from quadcap.schema import (
 
 DEFAULT_CONFIG = "paper"
 FAILURES = ("none", "single", "double")
+REPORT_HELP = "Also write the HTML report (quadcap report) beside the results, as <stem>.html."
 
 
 class _Cli(click.Group):
@@ -223,6 +224,7 @@ def acai(config: str | None, failures: str, give_up: tuple[str, ...], as_json: b
     help="HDF5 results file [default: <config name>.h5 in the working directory].",
 )
 @seed_option
+@click.option("--report", "with_report", is_flag=True, help=REPORT_HELP)
 @force_option
 @quiet_option
 @json_option
@@ -230,6 +232,7 @@ def simulate(
     config: str | None,
     output: str | None,
     seed: int | None,
+    with_report: bool,
     force: bool,
     quiet: bool,
     as_json: bool,
@@ -243,15 +246,20 @@ def simulate(
     """
     cfg = read_config(config)
     out = output_path(output, f"{cfg.name}.h5", force)
+    page = (
+        output_path(str(out.with_suffix(".html")), "", force, "--report") if with_report else None
+    )
     from quadcap import scenario  # after the checks: bad input is refused without SciPy
 
     with progress("steps", cfg.sim.steps, quiet or as_json) as update:
         run = scenario.simulate(cfg, seed, progress=update, output=out)
+    written = _write_report([out], page) if page is not None else []
     if as_json:
         click.echo(json.dumps({**run.summary, "output": str(out)}))
         return
     click.echo(scenario.format_summary(run.summary))
-    click.echo(f"wrote {out}")
+    for path in (out, *written):
+        click.echo(f"wrote {path}")
 
 
 @main.command()
@@ -331,6 +339,12 @@ def plot(results: str, output: str | None, dpi: int, separate: bool, force: bool
     help="Events and summary from the causal estimate (what an on-board assessor would have "
     "said at each moment) instead of the smoothed one (the whole log).",
 )
+@click.option(
+    "--report",
+    "with_report",
+    is_flag=True,
+    help=REPORT_HELP + " Several logs: each log's page and report.html, the fleet page.",
+)
 @force_option
 @json_option
 @quiet_option
@@ -343,6 +357,7 @@ def replay(
     workers: int | None,
     scheduler: str | None,
     causal: bool,
+    with_report: bool,
     force: bool,
     as_json: bool,
     quiet: bool,
@@ -363,11 +378,21 @@ def replay(
     cfg = read_config(config)
     paths = rp.expand_logs(list(logs))
     outputs, table = rp.output_paths(paths, output, force)
+    if with_report:
+        from quadcap import report
+
+        page = report.beside(outputs, table)
+        report.check_outputs(outputs, page, force)
     with progress("logs", len(paths), quiet or as_json or len(paths) == 1) as update:
         rows = rp.replay_logs(
             paths, cfg, outputs, table, start, end, workers, scheduler, update, causal
         )
     failed = [r for r in rows if r["status"] != "ok"]
+    pages: list[Path] = []
+    if with_report:
+        done = [Path(r["output"]) for r in rows if r["status"] == "ok"]
+        errors = [(r["log"], r["error"]) for r in failed]
+        pages = _write_report(done, page, errors)
     if as_json:
         summaries = [r.get("summary") or {"log": r["log"], "error": r["error"]} for r in rows]
         body = summaries[0] if len(rows) == 1 else summaries
@@ -377,11 +402,77 @@ def replay(
             if r["status"] == "ok":
                 click.echo(rp.format_summary(r["summary"]))
                 click.echo(f"wrote {r['output']}")
-        click.echo(f"wrote {table}")
+        for path in (table, *pages):
+            click.echo(f"wrote {path}")
     for r in failed:
         click.echo(f"quadcap: error: {r['error']}", err=True)
     if failed:
         raise SystemExit(1)
+
+
+# ---------------------------------------------------------------- report and export
+
+
+def _write_report(
+    results: list[Path], output: Path, failed: list[tuple[str, str]] | None = None
+) -> list[Path]:
+    from quadcap import report
+
+    if not results and not failed:
+        return []
+    return report.write_report(results, output, failed or [])
+
+
+@main.command("report")
+@click.argument("results", nargs=-1, required=True, metavar="RESULTS...")
+@click.option(
+    "-o",
+    "--output",
+    default=None,
+    help="HTML file [default: RESULTS with the suffix .html for one file; report.html in the "
+    "working directory for several, each file's page beside it as <results stem>.html].",
+)
+@force_option
+def report_command(results: tuple[str, ...], output: str | None, force: bool) -> None:
+    """A self-contained HTML report of RESULTS (replay, simulation, epsilon or fit files, or
+    folders of them) that opens offline: linked, zoomable panels with hover read-outs; for
+    several files a sortable fleet table linking to each file's page."""
+    from quadcap import report
+
+    files = report.expand_results(results)
+    out = Path(output) if output else report.default_output(files)
+    report.check_outputs(files, out, force)
+    for path in report.write_report(files, out):
+        click.echo(f"wrote {path}")
+
+
+@main.command("export")
+@click.argument("results")
+@click.option(
+    "--csv",
+    "folder",
+    required=True,
+    metavar="DIR",
+    help="Folder for <results stem>-series.csv (and a replay's <stem>-events.csv); created "
+    "when missing.",
+)
+@force_option
+def export_command(results: str, folder: str, force: bool) -> None:
+    """Export the time series of RESULTS (a simulation or replay file) as CSV: time, rotor
+    health k and its deviation k_std, P and rho_hat (formats.series_csv)."""
+    from quadcap.formats import series_csv
+
+    kind = series_csv.kind_of(results)
+    target = Path(folder)
+    if target.exists() and not target.is_dir():
+        raise ConfigError(f"--csv: {target} is not a folder")
+    if not target.parent.is_dir():
+        raise ConfigError(f"--csv: folder {target.parent} does not exist")
+    target.mkdir(exist_ok=True)
+    for path in series_csv.paths(results, target, kind):
+        output_path(str(path), "", force, "--csv")
+    for path in series_csv.export(results, target):
+        click.echo(f"wrote {path}")
 
 
 # ---------------------------------------------------------------- rho_T: fits and convergence

@@ -78,9 +78,7 @@ class StoredFit:
 def read_fit(path: str | Path, family: str, option: str, rotors: int) -> StoredFit:
     """One family's fit from a fit-rho file, checked against the airframe's rotor count."""
     with hdf5.open_results(path, (KIND,), option) as f:
-        settings = {
-            k: (v.item() if isinstance(v, np.generic) else v) for k, v in f[SETTINGS].attrs.items()
-        }
+        settings = _plain(f[SETTINGS].attrs)
         key = f"{FITS}/{family}/{COEFFICIENTS}"
         if key not in f:
             raise ConfigError(f"{option}: {path} has no {key}")
@@ -100,3 +98,25 @@ def read_fit(path: str | Path, family: str, option: str, rotors: int) -> StoredF
     if not np.all(np.isfinite(coefficients)):
         raise ConfigError(f"{option}: the {family} fit in {path} failed (not finite)")
     return StoredFit(family, coefficients, grid, settings)
+
+
+def read(
+    path: str | Path, option: str = "RESULTS"
+) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]], dict[str, Any]]:
+    """(samples: k, tau, margin, rho; fits by family: their attrs with `coefficients` and
+    `grid`; settings) of a fit file."""
+    with hdf5.open_results(path, (KIND,), option) as f:
+        samples = {name: ds[()] for name, ds in f[SAMPLES].items()}
+        fits = {}
+        for name, group in f[FITS].items():
+            fit = _plain(group.attrs)
+            fit[COEFFICIENTS] = group[COEFFICIENTS][()]
+            fit[GRID] = group[GRID][()].ravel() if GRID in group else None
+            fits[name] = fit
+        settings = _plain(f[SETTINGS].attrs)
+    return samples, fits, settings
+
+
+def _plain(attrs: Any) -> dict[str, Any]:
+    """HDF5 attributes with NumPy scalars as Python numbers."""
+    return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in attrs.items()}

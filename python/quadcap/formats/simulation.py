@@ -228,6 +228,16 @@ def read(
         )
 
 
+def envelope_rows(values: np.ndarray, spans: int) -> np.ndarray:
+    """Sorted indices of the rows `read`'s envelope keeps of in-memory `values` (rows first):
+    each column's extremes (or first NaN) within each of `spans` equal spans of rows, and the
+    first and last row; every row when there are at most 2 * spans."""
+    n = len(values)
+    if n <= 2 * spans:
+        return np.arange(n)
+    return _extremes({"values": np.asarray(values)}, -(-n // spans), first=True, last=True)
+
+
 def _read_envelope(
     time: Any, datasets: dict[str, Any], span: int
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:

@@ -1,0 +1,937 @@
+"""`quadcap report`: one self-contained HTML page per results file, in the manner of PX4's
+Flight Review, and a fleet page for several.
+
+Choices:
+- Bokeh, Flight Review's own library: linked time axes, pan, zoom and hover read-outs in a
+  static file. Only BokehJS's core bundle (about 1.3 MB) is inlined; the tables are plain HTML
+  (sorted by a few lines of script), so the page opens offline and needs no widget bundle.
+- Long files are decimated per trace through the envelope of `formats.simulation`
+  (`envelope_rows`, SPANS spans): each span keeps its extremes, so each pixel column spans
+  what every row would have drawn; values travel as float32.
+- A replay page shows time from the log's start (the ULog's first timestamp; the log clock,
+  since boot, where the log has none), the log clock in the hover read-out; angles in degrees.
+  Panels the results file cannot fill (set-points, flight modes, arming) are named in a note.
+  Saturation is read off the logged commands: at or beyond the config's PWM or normalised
+  limits (`multirotor_motor_limits` is not in the results file).
+- Several results: the fleet page at the output, and each file's page beside it as
+  <results stem>.html; all of them appear together (formats.hdf5.together).
+- Colours: the Okabe-Ito colour-blind-safe palette (Bokeh's Colorblind8).
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadcap.airframe import STATE_UNITS, STATES
+from quadcap.formats import epsilon as epsilon_format
+from quadcap.formats import fit as fit_format
+from quadcap.formats import hdf5
+from quadcap.formats import replay as replay_format
+from quadcap.formats import simulation as sim
+from quadcap.replay import intervals
+from quadcap.schema import ConfigError
+
+KINDS = (sim.KIND, replay_format.KIND, epsilon_format.KIND, fit_format.KIND)
+SPANS = 1000  # envelope spans per trace: about the pixel columns of a panel at 1366 px
+PANEL_HEIGHT = 210  # px
+# Okabe-Ito (bokeh.palettes.Colorblind8) in the order blue, orange, green, vermillion, ...
+PALETTE = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#56B4E9", "#CC79A7", "#F0E442", "#000000")
+GREY = "#777777"
+SIGMAS = 2.0  # the uncertainty bands: k_hat +- 2 standard deviations, clipped to [0, 1]
+FLEET_PAGE = "report.html"
+
+
+# ---------------------------------------------------------------- paths and the entry
+
+
+def default_output(results: Sequence[str | Path]) -> Path:
+    """RESULTS with the suffix .html for one file, report.html in the working directory for
+    several."""
+    files = expand_results(results)
+    return files[0].with_suffix(".html") if len(files) == 1 else Path.cwd() / FLEET_PAGE
+
+
+def beside(results: Sequence[Path], table: Path) -> Path:
+    """The report of `quadcap replay --report`: <stem>.html beside one results file; for
+    several, the fleet page beside the events table (each log's page beside its file)."""
+    return results[0].with_suffix(".html") if len(results) == 1 else table.with_name(FLEET_PAGE)
+
+
+def expand_results(results: Sequence[str | Path]) -> list[Path]:
+    """Results files, a folder standing for its *.h5 files (sorted)."""
+    files: list[Path] = []
+    for item in results:
+        path = Path(item)
+        if path.is_dir():
+            found = sorted(path.glob("*.h5"))
+            if not found:
+                raise ConfigError(f"RESULTS: folder {path} has no .h5 results files")
+            files += found
+        else:
+            files.append(path)
+    return files
+
+
+def page_paths(files: Sequence[Path], output: Path) -> list[Path]:
+    """The page of each results file: `output` for one, <stem>.html beside `output` for
+    several (then `output` is the fleet page)."""
+    if len(files) == 1:
+        return [output]
+    pages = [output.with_name(f"{f.stem}.html") for f in files]
+    for page, f in zip(pages, files, strict=True):
+        if page == output:
+            raise ConfigError(f"-o/--output: {output} is also the page of {f}")
+        if pages.count(page) > 1:
+            raise ConfigError(f"RESULTS: two results files named {f.stem!r} share one page")
+    return pages
+
+
+def check_outputs(files: Sequence[Path], output: Path, force: bool) -> list[Path]:
+    """Every page the report writes, checked before any work (hdf5.check_output)."""
+    pages = page_paths(files, output)
+    extra = [output] if len(files) > 1 else []
+    for path in (*pages, *extra):
+        hdf5.check_output(path, "-o/--output", force)
+    return pages
+
+
+def write_report(
+    files: Sequence[Path],
+    output: Path,
+    failed: Sequence[tuple[str, str]] = (),
+) -> list[Path]:
+    """One page per results file and, for several (or with `failed` logs: (log, error) rows
+    of a replay), the fleet page at `output`; all written together. Returns the paths."""
+    pages = page_paths(files, output) if len(files) > 1 or not failed else []
+    if failed and len(files) == 1:
+        pages = [output.with_name(f"{files[0].stem}.html")]
+    written: list[Path] = []
+    with hdf5.together():
+        for f, page in zip(files, pages, strict=True):
+            _write(page, page_html(f))
+            written.append(page)
+        if len(files) > 1 or failed:
+            rows = [fleet_row(f, page.name) for f, page in zip(files, pages, strict=True)]
+            rows += [{"log": log, "status": "error", "error": err} for log, err in failed]
+            _write(output, fleet_html(rows))
+            written.insert(0, output)
+    return written
+
+
+def _write(path: Path, text: str) -> None:
+    with hdf5.atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def results_kind(path: Path) -> str:
+    with hdf5.open_results(path, KINDS, "RESULTS") as f:
+        return hdf5.text_attr(f, hdf5.KIND)
+
+
+def page_html(path: Path) -> str:
+    """The page of one results file, by its kind."""
+    kind = results_kind(path)
+    build = {
+        replay_format.KIND: _replay_page,
+        sim.KIND: _simulation_page,
+        epsilon_format.KIND: _epsilon_page,
+        fit_format.KIND: _fit_page,
+    }[kind]
+    return build(path)
+
+
+# ---------------------------------------------------------------- HTML around the plots
+
+_CSS = """
+body{font-family:system-ui,sans-serif;margin:12px 18px;color:#222;max-width:1600px}
+h1{font-size:1.35em;margin:.2em 0} h2{font-size:1.1em;margin:1em 0 .3em}
+table{border-collapse:collapse;font-size:.9em;margin:.3em 0}
+td,th{border:1px solid #ccc;padding:2px 8px;text-align:left}
+th{background:#f2f2f2} th.sort{cursor:pointer} .num{text-align:right}
+.note{color:#555;font-size:.85em;margin:.2em 0} .error{color:#b00}
+dl.header{display:grid;grid-template-columns:max-content auto;gap:1px 14px;margin:.3em 0}
+dl.header dt{font-weight:600} dl.header dd{margin:0}
+"""
+# Clicking a header sorts its table by that column (numbers as numbers), again to reverse.
+_SORT_JS = """
+document.querySelectorAll('table.sortable').forEach(function(t){
+ t.querySelectorAll('th').forEach(function(th,i){th.classList.add('sort');
+  th.addEventListener('click',function(){var b=t.tBodies[0],r=[].slice.call(b.rows),
+   up=th.dataset.up!=='1';th.dataset.up=up?'1':'0';
+   function v(x){var c=x.cells[i],s=c.dataset.v!==undefined?c.dataset.v:c.textContent,
+    n=parseFloat(s);return isNaN(n)?s:n;}
+   r.sort(function(a,b2){var x=v(a),y=v(b2);if(typeof x!==typeof y){x=String(x);y=String(y);}
+    return (x<y?-1:x>y?1:0)*(up?1:-1);});r.forEach(function(x){b.appendChild(x);});});});});
+"""
+
+_bokeh_js: str | None = None
+
+
+def _bokeh_resources() -> str:
+    """BokehJS's core bundle inlined (read once per process)."""
+    global _bokeh_js
+    if _bokeh_js is None:
+        from bokeh.resources import Resources
+
+        _bokeh_js = Resources(mode="inline", components=["bokeh"]).render_js()
+    return _bokeh_js
+
+
+def _document(title: str, body: str, plots: Any = None) -> str:
+    """A complete page: `body` (HTML) then the Bokeh layout `plots`, everything inlined."""
+    script = div = resources = ""
+    if plots is not None:
+        from bokeh.embed import components
+
+        script, div = components(plots)
+        resources = _bokeh_resources()
+    return (
+        "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+        f"<title>{html.escape(title)}</title><style>{_CSS}</style>{resources}</head>"
+        f"<body>{body}{div}<script>{_SORT_JS}</script>{script}</body></html>\n"
+    )
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[Any]], css: str = "") -> str:
+    """An HTML table; a cell is text, or (text, sort value), or ("<a ...>", value, True)."""
+
+    def cell(c: Any) -> str:
+        if isinstance(c, tuple):
+            text = c[0] if len(c) > 2 and c[2] else html.escape(str(c[0]))
+            return f"<td data-v='{html.escape(str(c[1]))}'>{text}</td>"
+        return f"<td>{html.escape(str(c))}</td>"
+
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(cell(c) for c in r) + "</tr>" for r in rows)
+    return f"<table class='{css}'><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _header(items: Sequence[tuple[str, str]]) -> str:
+    cells = "".join(f"<dt>{html.escape(k)}</dt><dd>{html.escape(v)}</dd>" for k, v in items)
+    return f"<dl class='header'>{cells}</dl>"
+
+
+def _num(value: Any, digits: int = 3) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return ""
+    return f"{value:.{digits}f}" if isinstance(value, float) else str(value)
+
+
+def _summary_table(summary: dict[str, Any]) -> str:
+    """The scalar entries of a summary (numbers to 4 significant digits)."""
+    rows = []
+    for key, value in summary.items():
+        if isinstance(value, (dict, list)):
+            continue
+        text = f"{value:.4g}" if isinstance(value, float) else "" if value is None else str(value)
+        rows.append((key, text))
+    return _table(("summary", "value"), rows)
+
+
+# ---------------------------------------------------------------- plots
+
+
+@dataclass
+class _Axes:
+    """The shared time axis of a page's panels and the hover read-out of time."""
+
+    x_range: Any
+    offset: float  # s added to the page's time for the log clock (hover)
+    label: str
+
+
+def _panel(axes: _Axes, ylabel: str, height: int = PANEL_HEIGHT, **kwargs: Any) -> Any:
+    from bokeh.plotting import figure
+
+    p = figure(
+        height=height,
+        sizing_mode="stretch_width",
+        x_range=axes.x_range,
+        tools="xpan,xwheel_zoom,box_zoom,reset,save",
+        active_scroll="xwheel_zoom",
+        active_drag="xpan",
+        x_axis_label=axes.label,
+        y_axis_label=ylabel,
+        output_backend="canvas",
+        **kwargs,
+    )
+    p.toolbar.logo = None
+    return p
+
+
+def _hover(p: Any, axes: _Axes, renderers: list[Any], fields: Sequence[tuple[str, str]]) -> None:
+    """A read-out of time, log clock and `fields` ((label, "@column{format} unit")) on the
+    given line renderers."""
+    from bokeh.models import CustomJSHover, HoverTool
+
+    clock = CustomJSHover(
+        args={"offset": axes.offset},
+        code="return format === 'clock' ? (value + offset).toFixed(3) : value.toFixed(3);",
+    )
+    tips = [("t", "@t{0.000} s"), ("log clock", "@t{clock} s"), *fields]
+    p.add_tools(
+        HoverTool(renderers=renderers, tooltips=tips, formatters={"@t": clock}, mode="vline")
+    )
+
+
+def _source(t: np.ndarray, **columns: np.ndarray) -> Any:
+    """A data source of one trace (or band), decimated to its envelope, as float32."""
+    from bokeh.models import ColumnDataSource
+
+    values = np.column_stack(list(columns.values()))
+    rows = sim.envelope_rows(values, SPANS)
+    data = {"t": np.asarray(t[rows], np.float32)}
+    data.update({k: np.asarray(v[rows], np.float32) for k, v in columns.items()})
+    return ColumnDataSource(data=data)
+
+
+def _legend_outside(p: Any) -> None:
+    """The legend right of the panel, clear of the traces; a click hides a trace."""
+    if p.legend:
+        legend = p.legend[0]
+        legend.click_policy = "hide"
+        legend.label_text_font_size = "8pt"
+        legend.spacing = 0
+        p.add_layout(legend, "right")
+
+
+def _shade(p: Any, spans: Sequence[Sequence[float]], color: str, alpha: float) -> None:
+    """Vertical bands over [start, end] (a `quad` per band, over the whole height)."""
+    from bokeh.models import BoxAnnotation
+
+    for lo, hi in spans:
+        p.add_layout(
+            BoxAnnotation(left=lo, right=hi, fill_color=color, fill_alpha=alpha, line_alpha=0)
+        )
+
+
+def _merged(spans: Sequence[Sequence[float]], gap: float) -> list[list[float]]:
+    """Intervals closer than `gap` merged (hundreds of bands of a pixel each cost, show
+    nothing)."""
+    out: list[list[float]] = []
+    for lo, hi in sorted((float(a), float(b)) for a, b, *_ in spans):
+        if out and lo - out[-1][1] <= gap:
+            out[-1][1] = max(out[-1][1], hi)
+        else:
+            out.append([lo, hi])
+    return out
+
+
+def _layout(panels: list[Any]) -> Any:
+    from bokeh.layouts import gridplot
+
+    for p in panels:
+        _legend_outside(p)
+    for p in panels[:-1]:  # one time-axis label, under the last panel (the axes are linked)
+        p.xaxis.axis_label = None
+    return gridplot(
+        [[p] for p in panels],
+        sizing_mode="stretch_width",
+        merge_tools=True,
+        toolbar_location="right",
+    )
+
+
+# ---------------------------------------------------------------- the replay page
+
+DEG = 180.0 / math.pi
+
+
+def _log_start(r: sim.Results) -> tuple[float, str]:
+    """The log clock at the log's start (s) and what it is."""
+    start_us = r.attrs.get(replay_format.IDENTITY_PREFIX + "start_timestamp_us")
+    if isinstance(start_us, (int, np.integer)) and not isinstance(start_us, bool):
+        return float(start_us) / 1e6, "from the log's start"
+    return 0.0, "of the log clock (the log has no start timestamp)"
+
+
+def _replay_header(r: sim.Results, path: Path, offset: float) -> list[tuple[str, str]]:
+    s, attrs = r.summary, r.attrs
+    log = s.get("log", {})
+    name = log.get("log_name") or Path(str(log.get("file", path))).name
+    vehicle = " ".join(x for x in (log.get("sys_name") or "", s.get("airframe", "")) if x)
+    version = log.get("ver_sw_release") or log.get("ver_sw") or "not logged"
+    window = s.get("window") or [float(r.time[0]), float(r.time[-1])]
+    scale = s.get("thrust_scale") or {}
+    scale_text = (
+        f"{scale['scale']:.3f} ({scale.get('source', '')}"
+        + (
+            f", {scale['window'][0] - offset:.1f}-{scale['window'][1] - offset:.1f} s"
+            if scale.get("window")
+            else ""
+        )
+        + ")"
+        if scale.get("scale") is not None
+        else "none"
+    )
+    lost = s.get("control_lost")
+    return [
+        ("log", str(name)),
+        ("file", str(log.get("file", ""))),
+        ("vehicle", vehicle or "not logged"),
+        ("PX4 version", str(version)),
+        ("date", str(log.get("start_time") or "not logged")),
+        (
+            "flight window",
+            f"{window[0] - offset:.2f}-{window[1] - offset:.2f} s "
+            f"({window[1] - window[0]:.1f} s, {s.get('window_source', '')})",
+        ),
+        ("estimate shown", _shown_text(s)),
+        ("thrust scale", scale_text),
+        ("P against", str(s.get("reference", ""))),
+        (
+            "control lost",
+            f"{lost['time'] - offset:.2f} s ({lost['reason']})" if lost else "no",
+        ),
+        ("capability P min", f"{_num(s.get('capability_min'))}"),
+        ("created", f"{attrs.get('created', '')}, quadcap {attrs.get('quadcap_version', '')}"),
+    ]
+
+
+def _shown_text(summary: dict[str, Any]) -> str:
+    shown = summary.get("estimate", "causal")
+    other = "causal" if shown == "smoothed" else "smoothed"
+    return f"{shown} (solid; {other} dashed)"
+
+
+def _events_table(summary: dict[str, Any], offset: float) -> str:
+    events = summary.get("events", [])
+    if not events:
+        return "<p>No fault events.</p>"
+    rows = []
+    for e in events:
+        end = e.get("end")
+        rows.append(
+            (
+                e["rotor"],
+                (f"{e['onset'] - offset:.2f}", e["onset"]),
+                (f"{end - offset:.2f}" if end is not None else "", end if end is not None else ""),
+                f"{e['health']:.2f} [{e['health_low']:.2f}, {e['health_high']:.2f}]",
+                e.get("ended", ""),
+            )
+        )
+    header = ("rotor", "onset (s)", "end (s)", "health [interval]", "ended")
+    return _table(header, rows, "sortable")
+
+
+def _saturation(logged: np.ndarray, summary: dict[str, Any], pwm: bool) -> np.ndarray:
+    """Rows x rotors: the logged command at or beyond its limits (PWM from the config, or 0
+    and 1 normalised); within 0.5 % of the range."""
+    thrust = summary.get("thrust") or {}
+    lo = np.asarray(thrust.get("pwm_min") or [1000.0], float) if pwm else np.zeros(1)
+    hi = np.asarray(thrust.get("pwm_max") or [2000.0], float) if pwm else np.ones(1)
+    tol = 0.005 * (hi - lo)
+    with np.errstate(invalid="ignore"):
+        return (logged >= hi - tol) | (logged <= lo + tol)
+
+
+def _replay_page(path: Path) -> str:
+    from bokeh.models import Range1d, Span
+
+    r = replay_format.read(path)
+    a, s = r.arrays, r.summary
+    clock0, time_what = _log_start(r)
+    t = r.time - clock0
+    axes = _Axes(Range1d(float(t[0]), float(t[-1])), clock0, f"t (s {time_what})")
+    smoothed = replay_format.SMOOTHED_K in a
+    shown = "smoothed" if smoothed and s.get("estimate") == "smoothed" else "causal"
+    m = a[replay_format.ESTIMATE_K].shape[1]
+    duration = float(t[-1] - t[0])
+    shift = [[lo - clock0, hi - clock0] for lo, hi, *_ in s.get("hover_infeasible", [])]
+    infeasible = _merged(shift, duration / 2000)
+    outside = [[lo - clock0, hi - clock0] for lo, hi, *_ in s.get("outside_hover_model", [])]
+    notes = []
+
+    # rotor health, smoothed and causal, with bands; events shaded
+    ph = _panel(axes, "rotor health k̂ (1 = healthy)", height=260, y_range=(-0.05, 1.1))
+    _shade(ph, outside, GREY, 0.12)
+    lines = []
+    estimates = [("causal", replay_format.ESTIMATE_K, replay_format.ESTIMATE_K_STD)]
+    if smoothed:
+        estimates.append(("smoothed", replay_format.SMOOTHED_K, replay_format.SMOOTHED_K_STD))
+    for name, key_k, key_std in estimates:
+        main = name == shown
+        for i in range(m):
+            c = PALETTE[i % len(PALETTE)]
+            k = a[key_k][:, i]
+            std = a.get(key_std, np.full_like(k, np.nan))[:, i]
+            lo, hi = np.clip(k - SIGMAS * std, 0, 1), np.clip(k + SIGMAS * std, 0, 1)
+            src = _source(t, k=k, lo=lo, hi=hi)
+            label = f"rotor {i + 1}" if main else f"rotor {i + 1} {name}"
+            if main:
+                ph.varea(
+                    "t",
+                    "lo",
+                    "hi",
+                    source=src,
+                    fill_color=c,
+                    fill_alpha=0.08,
+                    legend_label=f"rotor {i + 1} ±{SIGMAS:g}σ",
+                )
+                lines.append(
+                    ph.line("t", "k", source=src, color=c, line_width=1.6, legend_label=label)
+                )
+            else:
+                ph.line(
+                    "t",
+                    "k",
+                    source=src,
+                    color=c,
+                    line_width=0.8,
+                    line_dash="dashed",
+                    alpha=0.8,
+                    legend_label=f"{name} (dashed)",
+                )
+    for e in s.get("events", []):
+        c = PALETTE[(e["rotor"] - 1) % len(PALETTE)]
+        end = e["end"] if e["end"] is not None else r.time[-1]
+        _shade(ph, [[e["onset"] - clock0, end - clock0]], c, 0.18)
+    _hover(ph, axes, lines, [("k̂", "@k{0.000}"), ("band", "@lo{0.00} - @hi{0.00}")])
+    ph.title.text = (
+        f"rotor health ({shown} thick, ±{SIGMAS:g}σ band; shaded: fault events, "
+        "grey: outside the hover model)"
+    )
+
+    # capability P and rho_hat, hover infeasible shaded
+    key_p = replay_format.SMOOTHED_P if shown == "smoothed" else replay_format.P
+    key_rho = replay_format.SMOOTHED_RHO_EXACT if shown == "smoothed" else replay_format.RHO_EXACT
+    key_fit = replay_format.SMOOTHED_RHO_FIT if shown == "smoothed" else replay_format.RHO_FIT
+    pp = _panel(axes, "capability P (1)", y_range=(-0.05, 1.05))
+    _shade(pp, infeasible, PALETTE[3], 0.25)
+    src = _source(t, P=a[key_p])
+    lp = pp.line("t", "P", source=src, color=PALETTE[3], line_width=1.4, legend_label="P")
+    _hover(pp, axes, [lp], [("P", "@P{0.000}")])
+    pp.title.text = "capability P (red bands: hover infeasible)"
+    unit = r.units.get(replay_format.RHO_EXACT, "")
+    pr = _panel(axes, f"ρ̂ ({unit})")
+    _shade(pr, infeasible, PALETTE[3], 0.25)
+    pr.add_layout(Span(location=0, dimension="width", line_color=GREY, line_width=1))
+    src = _source(t, rho=a[key_rho])
+    lr = pr.line("t", "rho", source=src, color=PALETTE[2], line_width=1.4, legend_label="ρ̂ exact")
+    src_fit = _source(t, rho=a[key_fit])
+    fam = r.assessment.get("fit_family", "")
+    pr.line(
+        "t",
+        "rho",
+        source=src_fit,
+        color=PALETTE[5],
+        line_width=1.0,
+        line_dash="dashed",
+        legend_label=f"ρ̂ fit ({fam})",
+    )
+    _hover(pr, axes, [lr], [("ρ̂ exact", "@rho{0.0000}")])
+    pr.title.text = "recovery margin ρ̂ (below 0: hover infeasible)"
+
+    # motor commands and saturation
+    logged = a.get(replay_format.COMMAND_LOGGED, a[replay_format.COMMAND_F])
+    cmd_units = r.units.get(replay_format.COMMAND_LOGGED, "N")
+    pwm = "PWM" in cmd_units
+    pc = _panel(axes, f"motor command ({cmd_units})")
+    sat = _saturation(logged, s, pwm) if replay_format.COMMAND_LOGGED in a else None
+    if sat is not None and sat.any():
+        bands = intervals(t, np.asarray(sat.any(axis=1)))
+        _shade(pc, _merged(bands, duration / 2000), PALETTE[3], 0.2)
+    cmd_lines = []
+    for i in range(m):
+        src = _source(t, cmd=logged[:, i])
+        cmd_lines.append(
+            pc.line(
+                "t",
+                "cmd",
+                source=src,
+                color=PALETTE[i % len(PALETTE)],
+                line_width=0.9,
+                legend_label=f"rotor {i + 1}",
+            )
+        )
+    _hover(pc, axes, cmd_lines, [("command", f"@cmd{{0.0}} {cmd_units.split(' ')[0]}")])
+    pc.title.text = "motor commands (red bands: a command at its limit, saturated)"
+    notes.append(
+        "Saturation: a logged command within 0.5 % of the config's limits "
+        "(multirotor_motor_limits is not in the results file)."
+    )
+
+    # altitude and climb rate, attitude and body rates (measured, and the shown estimate)
+    x = a[replay_format.MEASURED_X]
+    x_key = replay_format.SMOOTHED_X if shown == "smoothed" else replay_format.ESTIMATE_X
+    x_hat = a[x_key]
+    panels = [ph, pp, pr, pc]
+    groups = (
+        ("altitude h (m)", ((3, "h", 1.0),), "{0.00} m"),
+        ("climb rate v_h (m/s)", ((7, "v_h", 1.0),), "{0.00} m/s"),
+        ("attitude (deg)", ((0, "φ roll", DEG), (1, "θ pitch", DEG), (2, "ψ yaw", DEG)), "{0.0}°"),
+        (
+            "body rates (deg/s)",
+            ((4, "p roll", DEG), (5, "q pitch", DEG), (6, "r yaw", DEG)),
+            "{0.0}°/s",
+        ),
+    )
+    for ylabel, columns, fmt in groups:
+        pg = _panel(axes, ylabel)
+        traces = []
+        for j, (col, label, factor) in enumerate(columns):
+            c = PALETTE[j % len(PALETTE)]
+            src = _source(t, y=x[:, col] * factor)
+            traces.append(
+                pg.line(
+                    "t", "y", source=src, color=c, line_width=1.2, legend_label=f"{label} logged"
+                )
+            )
+            src = _source(t, y=x_hat[:, col] * factor)
+            pg.line(
+                "t",
+                "y",
+                source=src,
+                color=c,
+                line_width=0.8,
+                line_dash="dashed",
+                legend_label=f"{label} EKF",
+            )
+        _hover(pg, axes, traces, [("logged", "@y" + fmt)])
+        pg.title.text = f"{ylabel.split(' (')[0]}: logged (solid) and {shown} EKF (dashed)"
+        panels.append(pg)
+    notes.append(
+        "Not in the results file, so not shown: attitude and rate set-points, "
+        "flight-mode and arming bands (vehicle_status)."
+    )
+
+    body = (
+        f"<h1>quadcap replay: {html.escape(str(_replay_header(r, path, clock0)[0][1]))}</h1>"
+        + _header(_replay_header(r, path, clock0)[1:])
+        + "<h2>Fault events</h2>"
+        + _events_table(s, clock0)
+        + "".join(f"<p class='note'>{html.escape(n)}</p>" for n in notes)
+        + "<h2>Panels</h2><p class='note'>Drag to pan, wheel to zoom the time axis (linked), "
+        "click a legend entry to hide its trace.</p>"
+    )
+    return _document(f"quadcap replay {path.name}", body, _layout(panels))
+
+
+# ---------------------------------------------------------------- the fleet page
+
+
+def fleet_row(path: Path, page: str) -> dict[str, Any]:
+    """One fleet row of a results file: its summary only (no arrays read)."""
+    with hdf5.open_results(path, KINDS, "RESULTS") as f:
+        kind = hdf5.text_attr(f, hdf5.KIND)
+        summary = json.loads(hdf5.text_attr(f, "summary", "{}"))
+    row: dict[str, Any] = {"log": path.stem, "page": page, "kind": kind, "status": "ok"}
+    if kind == replay_format.KIND:
+        window = summary.get("window") or [math.nan, math.nan]
+        events = summary.get("events", [])
+        worst = min(events, key=lambda e: e["health"]) if events else None
+        lost = summary.get("control_lost")
+        row.update(
+            log=(summary.get("log") or {}).get("log_name") or path.stem,
+            duration=window[1] - window[0],
+            events=len(events),
+            worst=worst,
+            capability_min=summary.get("capability_min"),
+            status=f"control lost ({lost['reason']})" if lost else "ok",
+        )
+    return row
+
+
+def fleet_html(rows: Sequence[dict[str, Any]]) -> str:
+    table = []
+    for row in rows:
+        link = (
+            (f"<a href='{html.escape(row['page'])}'>{html.escape(row['log'])}</a>", row["log"], 1)
+            if row.get("page")
+            else row["log"]
+        )
+        worst = row.get("worst")
+        status = row["status"] if row["status"] != "error" else f"error: {row.get('error', '')}"
+        duration = row.get("duration")
+        table.append(
+            (
+                link,
+                row.get("kind", ""),
+                (_num(duration, 1), duration if duration is not None else ""),
+                (row.get("events", ""), row.get("events", "")),
+                (worst["rotor"] if worst else "", worst["rotor"] if worst else ""),
+                (
+                    f"{worst['health']:.2f} [{worst['health_low']:.2f}, {worst['health_high']:.2f}]"
+                    if worst
+                    else "",
+                    worst["health"] if worst else "",
+                ),
+                (_num(row.get("capability_min")), _num(row.get("capability_min"))),
+                status,
+            )
+        )
+    header = (
+        "log",
+        "kind",
+        "duration (s)",
+        "events",
+        "worst rotor",
+        "its health [interval]",
+        "least capability P",
+        "status",
+    )
+    failed = sum(r["status"] == "error" for r in rows)
+    body = (
+        f"<h1>quadcap report: {len(rows)} results</h1>"
+        + (f"<p class='error'>{failed} could not be assessed.</p>" if failed else "")
+        + "<p class='note'>Click a column header to sort; a log's name opens its page.</p>"
+        + _table(header, table, "sortable")
+    )
+    return _document("quadcap fleet report", body)
+
+
+# ---------------------------------------------------------------- simulation, epsilon, fit
+
+
+def _simulation_page(path: Path) -> str:
+    from bokeh.models import Range1d, Span
+
+    r = sim.read(path)
+    a, s, t = r.arrays, r.summary, r.time
+    axes = _Axes(Range1d(float(t[0]), float(t[-1])), 0.0, "t (s)")
+    marks = [
+        (k, c)
+        for k, c in (
+            ("fault_onset", GREY),
+            ("p_zero_time", PALETTE[3]),
+            ("altitude_error_time", PALETTE[5]),
+            ("crash_time", "#000000"),
+        )
+        if s.get(k) is not None
+    ]
+
+    def events(p: Any) -> None:
+        for key, c in marks:
+            p.add_layout(
+                Span(
+                    location=s[key],
+                    dimension="height",
+                    line_color=c,
+                    line_dash="dashed",
+                    line_width=1.2,
+                )
+            )
+
+    fig3 = []
+    for i, (name, unit) in enumerate(zip(STATES, STATE_UNITS, strict=True)):
+        p = _panel(axes, f"{name} ({unit})", height=170)
+        src = _source(t, y=a[sim.TRUTH_X][:, i], e=a[sim.ESTIMATE_X][:, i])
+        lt = p.line(
+            "t", "y", source=src, color=PALETTE[0], line_width=3, alpha=0.45, legend_label="truth"
+        )
+        p.line("t", "e", source=src, color="#000000", line_width=0.8, legend_label="EKF")
+        _hover(p, axes, [lt], [("truth", "@y{0.0000}"), ("EKF", "@e{0.0000}")])
+        events(p)
+        fig3.append(p)
+    fig4 = []
+    pk = _panel(axes, "rotor health k (1 = healthy)", y_range=(-0.05, 1.1))
+    lines = []
+    for i in range(a[sim.TRUTH_K].shape[1]):
+        c = PALETTE[i % len(PALETTE)]
+        src = _source(t, k=a[sim.TRUTH_K][:, i], e=a[sim.ESTIMATE_K][:, i])
+        pk.line(
+            "t",
+            "k",
+            source=src,
+            color=c,
+            line_width=3,
+            alpha=0.4,
+            legend_label=f"rotor {i + 1} truth",
+        )
+        lines.append(
+            pk.line("t", "e", source=src, color=c, line_width=1.0, legend_label=f"rotor {i + 1} k̂")
+        )
+    _hover(pk, axes, lines, [("k", "@k{0.000}"), ("k̂", "@e{0.000}")])
+    fig4.append(pk)
+    unit = r.units.get(sim.RHO_TRUE, "")
+    pr = _panel(axes, f"ρ ({unit})")
+    src = _source(t, true=a[sim.RHO_TRUE], exact=a[sim.RHO_EXACT], fit=a[sim.RHO_FIT])
+    lr = pr.line(
+        "t", "true", source=src, color="#333333", line_width=3, alpha=0.4, legend_label="ρ(k) true"
+    )
+    pr.line("t", "exact", source=src, color=PALETTE[2], line_width=1.2, legend_label="ρ̂ exact")
+    pr.line(
+        "t",
+        "fit",
+        source=src,
+        color=PALETTE[5],
+        line_width=1.2,
+        line_dash="dashed",
+        legend_label=f"ρ̂ fit ({r.assessment.get('fit_family', '')})",
+    )
+    _hover(
+        pr,
+        axes,
+        [lr],
+        [("true", "@true{0.0000}"), ("exact", "@exact{0.0000}"), ("fit", "@fit{0.0000}")],
+    )
+    fig4.append(pr)
+    pp = _panel(axes, "capability P (1)", y_range=(-0.05, 1.05))
+    src = _source(t, P=a[sim.P])
+    lp = pp.line("t", "P", source=src, color=PALETTE[3], line_width=1.4, legend_label="P")
+    _hover(pp, axes, [lp], [("P", "@P{0.000}")])
+    fig4.append(pp)
+    for p in fig4:
+        events(p)
+    legend = ", ".join(f"{k.replace('_', ' ')} {s[k]:.3g} s" for k, _ in marks)
+    body = (
+        f"<h1>quadcap simulate: {html.escape(path.name)}</h1>"
+        + _summary_table(s)
+        + (f"<p class='note'>Dashed vertical lines: {html.escape(legend)}.</p>" if marks else "")
+        + "<h2>States: truth and EKF estimate (paper fig. 3), then the assessment (fig. 4)</h2>"
+    )
+    return _document(f"quadcap simulate {path.name}", body, _layout(fig3 + fig4))
+
+
+def _epsilon_page(path: Path) -> str:
+    from bokeh.models import ColumnDataSource, HoverTool
+    from bokeh.plotting import figure
+
+    arrays, summary = epsilon_format.read(path)
+    initial = np.linalg.norm(arrays["initial_error"], axis=1)
+    final = arrays["final_error_norm"]
+    p = figure(
+        height=420,
+        sizing_mode="stretch_width",
+        tools="pan,wheel_zoom,box_zoom,reset,save",
+        x_axis_label="initial error norm (raw state norm)",
+        y_axis_label="final error norm (raw state norm)",
+        y_axis_type="log",
+    )
+    p.toolbar.logo = None
+    outcomes = (
+        ("success", (arrays["success"] == 1), PALETTE[2], "circle"),
+        ("failure", (arrays["success"] == 0) & (arrays["crashed"] == 0), PALETTE[1], "square"),
+        ("crashed", arrays["crashed"] == 1, PALETTE[3], "x"),
+    )
+    for label, mask, color, marker in outcomes:
+        if mask.any():
+            src = ColumnDataSource(
+                {
+                    "x": initial[mask].astype(np.float32),
+                    "y": np.maximum(final[mask], 1e-12).astype(np.float32),
+                }
+            )
+            p.scatter(
+                "x",
+                "y",
+                source=src,
+                color=color,
+                marker=marker,
+                size=5,
+                alpha=0.7,
+                legend_label=f"{label} ({int(mask.sum())})",
+            )
+    p.add_tools(HoverTool(tooltips=[("initial", "@x{0.0000}"), ("final", "@y{0.0000}")]))
+    if summary.get("tolerance_abs"):
+        from bokeh.models import Span
+
+        p.add_layout(
+            Span(
+                location=summary["tolerance_abs"],
+                dimension="width",
+                line_color=GREY,
+                line_dash="dashed",
+            )
+        )
+        p.title.text = "dashed: the success radius (tolerance x rho)"
+    _legend_outside(p)
+    body = (
+        f"<h1>quadcap epsilon: {html.escape(path.name)}</h1>"
+        + _summary_table(summary)
+        + "<h2>Final against initial error of every trial</h2>"
+    )
+    return _document(f"quadcap epsilon {path.name}", body, p)
+
+
+# Line dash and colour of each tau family: told apart by both.
+_FIT_STYLE = {
+    "quadratic": (PALETTE[0], "solid"),
+    "double_exponential": (PALETTE[1], "dashed"),
+    "fourier2": (PALETTE[5], "dotdash"),
+}
+
+
+def _fit_page(path: Path) -> str:
+    from bokeh.models import ColumnDataSource, HoverTool
+    from bokeh.plotting import figure
+
+    from quadcap import fitting
+
+    samples, fits, settings = fit_format.read(path)
+    units = str(settings.get("units", ""))
+    p = figure(
+        height=460,
+        sizing_mode="stretch_width",
+        tools="pan,wheel_zoom,box_zoom,reset,save",
+        x_axis_label="τ = ∏ kᵢ (1)",
+        y_axis_label=f"ρ ({units})",
+    )
+    p.toolbar.logo = None
+    tau, rho = samples["tau"], samples["rho"]
+    grid = np.linspace(float(tau.min()), float(tau.max()), 300)
+    rows = []
+    surrogate = fits.get(fitting.SURROGATE)
+    if surrogate is not None and surrogate.get("grid") is not None:
+        pred = fitting.multilinear_predict(
+            surrogate["grid"], np.asarray(surrogate["coefficients"], float), samples["k"]
+        )
+        src = ColumnDataSource({"x": tau.astype(np.float32), "y": pred.astype(np.float32)})
+        p.scatter(
+            "x",
+            "y",
+            source=src,
+            marker="x",
+            size=6,
+            color=PALETTE[2],
+            alpha=0.7,
+            legend_label=f"{fitting.SURROGATE} on k (R² {surrogate.get('r2', math.nan):.3f})",
+        )
+    for name, (color, dash) in _FIT_STYLE.items():
+        fit = fits.get(name)
+        if fit is None or not fit.get("converged", True):
+            continue
+        y = fitting.MODELS[name](grid, *np.ravel(fit["coefficients"]))
+        p.line(
+            grid,
+            y,
+            color=color,
+            line_dash=dash,
+            line_width=2.2,
+            legend_label=f"{name} (R² {fit.get('r2', math.nan):.3f})",
+        )
+    exact = p.scatter(
+        tau.astype(np.float32),
+        rho.astype(np.float32),
+        size=4,
+        color="#000000",
+        legend_label="exact",
+    )  # drawn last: on top of the surrogate's crosses
+    p.add_tools(HoverTool(renderers=[exact], tooltips=[("τ", "@x{0.000}"), ("ρ", "@y{0.0000}")]))
+    _legend_outside(p)
+    for name, fit in fits.items():
+        rows.append(
+            (
+                name,
+                str(fit.get("formula", "")),
+                _num(fit.get("sse"), 4),
+                _num(fit.get("r2"), 4),
+                _num(fit.get("sse_heldout"), 4),
+                _num(fit.get("r2_heldout"), 4),
+            )
+        )
+    body = (
+        f"<h1>quadcap fit-rho: {html.escape(path.name)}</h1>"
+        + _table(("family", "formula", "SSE", "R²", "SSE held out", "R² held out"), rows)
+        + _summary_table(settings)
+        + "<h2>ρ against τ: exact margins and the fits</h2>"
+    )
+    return _document(f"quadcap fit-rho {path.name}", body, p)

@@ -1,0 +1,442 @@
+"""`quadcap report`, `replay/simulate --report` and `quadcap export`: the pages' content against
+the results files they come from, the fleet table, bad input, the CSV export read back against
+the HDF5 arrays, the envelope decimation against a NumPy reference, and every kind of page
+loaded from file:// in headless Chromium (no console error, every plot drawn, nothing fetched
+from the network, readable at 1366x768)."""
+
+from __future__ import annotations
+
+import csv
+import html
+import json
+import re
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+from quadcap.config import parse_config
+from quadcap.formats import simulation as sim
+from quadcap.scenario import simulate
+from quadcap.schema import packaged_config, read_yaml
+from synthetic_log import BOOT_OFFSET, LogPlan, write_log
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared/data"
+SHARED_LOG = DATA / "px4-quadx-rotor-faults"
+RFLYMAD_LOG = DATA / "rflymad-hil-motor-failure/TestCase_1_2000000000.ulg"
+REPLAY_PANELS = 8  # health, P, rho_hat, commands, altitude, climb rate, attitude, body rates
+SIMULATION_PANELS = 11  # 8 states (fig. 3), k, rho, P (fig. 4)
+
+
+def _cli(args: list[str]):
+    from click.testing import CliRunner
+    from quadcap.cli import main
+
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Results of every kind: a replay of a synthetic log with a step fault of rotor 2 (with
+    --report), a healthy one, a short paper simulation (--report), an epsilon and a fit file."""
+    folder = tmp_path_factory.mktemp("report")
+    data = read_yaml(packaged_config("px4-quadx"))
+    data["sim"]["duration"] = 14.0
+    config = folder / "replay.yaml"
+    paths = {}
+    for name, faults, seed in (
+        ("step", [{"rotor": 2, "step": {"at": 6.0, "to": 0.7}}], 5),
+        ("healthy", [], 6),
+    ):
+        run_data = dict(data, faults=faults)
+        config.write_text(yaml.safe_dump(run_data))
+        ulg, _ = write_log(
+            simulate(parse_config(run_data), seed=seed), LogPlan(seed=2), folder / name, name
+        )
+        out = folder / f"{name}.h5"
+        result = _cli(["replay", ulg, "--config", config, "-o", out, "--report"])
+        assert result.exit_code == 0, result.output
+        paths[name] = out
+    paper = read_yaml(packaged_config("paper"))
+    paper["sim"]["duration"] = 3.0
+    (folder / "paper.yaml").write_text(yaml.safe_dump(paper))
+    paths["simulation"] = folder / "paper.h5"
+    result = _cli(["simulate", folder / "paper.yaml", "-o", paths["simulation"], "--seed", 1,
+                   "--report"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    paths["epsilon"] = folder / "eps.h5"
+    result = _cli(["epsilon", "--trials", 40, "--seed", 1, "-o", paths["epsilon"], "-q"])
+    assert result.exit_code == 0, result.output
+    paths["fit"] = folder / "fit.h5"
+    result = _cli(["fit-rho", "--samples", 20, "--seed", 1, "-o", paths["fit"], "-q"])
+    assert result.exit_code == 0, result.output
+    return paths
+
+
+def _summary(path: Path) -> dict:
+    with h5py.File(path) as f:
+        return json.loads(f.attrs["summary"])
+
+
+def _cells(page: str, table: int = 0) -> list[list[str]]:
+    """The body cells (text) of the page's `table`-th HTML table."""
+    body = re.findall(r"<tbody>(.*?)</tbody>", page, re.S)[table]
+    rows = re.findall(r"<tr>(.*?)</tr>", body, re.S)
+    return [
+        [html.unescape(re.sub(r"<[^>]+>", "", c)) for c in re.findall(r"<td[^>]*>(.*?)</td>", r)]
+        for r in rows
+    ]
+
+
+def _figures(page: str) -> int:
+    """Bokeh figures in the page's embedded document."""
+    return page.count('"name":"Figure"')
+
+
+# Attributes and CSS that would load something: a self-contained page has none with http(s).
+# (BokehJS itself, inlined, names a MathJax CDN it would fetch for TeX labels: the page has none,
+# and the browser test sees that nothing is fetched.)
+REMOTE = re.compile(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//|url\(\s*["']?https?:|@import""")
+
+
+def _offline(page: str) -> bool:
+    """No remote resource in the page's markup, no script loaded from a file, no TeX."""
+    markup = re.sub(r"<script[^>]*>.*?</script>", "<script></script>", page, flags=re.S)
+    documents = re.findall(r'<script type="application/json"[^>]*>(.*?)</script>', page, re.S)
+    tex = any(d in doc for doc in documents for d in ("$$", "\\[", "\\("))
+    return not REMOTE.search(markup) and "<script src" not in markup and not tex
+
+
+# ---------------------------------------------------------------- the envelope
+
+
+@pytest.mark.parametrize("n, spans", [(10, 8), (1000, 7), (12345, 100)])
+def test_envelope_rows_keep_each_span_extremes(n, spans):
+    """Every span's minimum and maximum row of every column, the first and the last row
+    (reference: a loop over the spans in NumPy), and no more than the envelope's rows."""
+    rng = np.random.default_rng(n)
+    values = np.cumsum(rng.normal(size=(n, 3)), axis=0)
+    values[n // 3, 1] = np.nan
+    rows = sim.envelope_rows(values, spans)
+    assert np.all(np.diff(rows) > 0)
+    if n <= 2 * spans:
+        assert rows.tolist() == list(range(n))
+        return
+    span = -(-n // spans)
+    kept = set(rows.tolist())
+    assert {0, n - 1} <= kept
+    for a in range(0, n, span):
+        block = values[a : a + span]
+        for j in range(values.shape[1]):
+            col = block[:, j]
+            if np.isnan(col).any():
+                assert a + int(np.argmax(np.isnan(col))) in kept
+            assert a + int(np.nanargmin(col)) in kept and a + int(np.nanargmax(col)) in kept
+    assert len(rows) <= 2 * values.shape[1] * spans + 3 * spans + 2
+
+
+# ---------------------------------------------------------------- the pages
+
+
+def test_replay_page_header_events_and_panels(runs):
+    path = runs["step"]
+    page = path.with_suffix(".html").read_text()
+    s = _summary(path)
+    with h5py.File(path) as f:
+        start = float(f.attrs["log_start_timestamp_us"]) / 1e6  # the ULog's first timestamp
+    assert start < BOOT_OFFSET <= s["window"][0]
+    expected = [
+        [
+            str(e["rotor"]),
+            f"{e['onset'] - start:.2f}",
+            f"{e['end'] - start:.2f}" if e["end"] is not None else "",
+            f"{e['health']:.2f} [{e['health_low']:.2f}, {e['health_high']:.2f}]",
+            e["ended"],
+        ]
+        for e in s["events"]
+    ]
+    assert [row[0] for row in expected] == ["2"]
+    assert _cells(page) == expected
+    scale = s["thrust_scale"]
+    assert f"<dd>{scale['scale']:.3f} ({html.escape(scale['source'])}" in page
+    assert f"{s['window'][0] - start:.2f}-{s['window'][1] - start:.2f} s" in page
+    assert "<dd>smoothed (solid; causal dashed)</dd>" in page
+    assert _figures(page) == REPLAY_PANELS
+    assert "Not in the results file, so not shown: attitude and rate set-points" in page
+    assert _offline(page)
+    assert page.count("<script") >= 2 and "Bokeh" in page  # BokehJS inlined, then the plots
+
+
+def test_simulation_epsilon_and_fit_pages(runs, tmp_path):
+    page = runs["simulation"].with_suffix(".html").read_text()
+    s = _summary(runs["simulation"])
+    assert ["fault_onset", f"{s['fault_onset']:.4g}"] in _cells(page)
+    assert _figures(page) == SIMULATION_PANELS
+    out = tmp_path / "eps.html"
+    assert _cli(["report", runs["epsilon"], "-o", out]).exit_code == 0
+    page = out.read_text()
+    eps = _summary(runs["epsilon"])
+    assert ["epsilon", f"{eps['epsilon']:.4g}"] in _cells(page)
+    assert f"success ({eps['successes']})" in page and _figures(page) == 1
+    out = tmp_path / "fit.html"
+    assert _cli(["report", runs["fit"], "-o", out]).exit_code == 0
+    page = out.read_text()
+    with h5py.File(runs["fit"]) as f:
+        r2 = {name: g.attrs["r2"] for name, g in f["fits"].items()}
+    rows = {row[0]: row for row in _cells(page)}
+    assert set(rows) == set(r2)
+    for name, value in r2.items():
+        assert rows[name][3] == f"{value:.4f}"
+    assert _offline(page)
+
+
+def test_fleet_page_links_every_page(runs, tmp_path):
+    files = [runs["step"], runs["healthy"], runs["simulation"]]
+    out = tmp_path / "fleet.html"
+    result = _cli(["report", *files, "-o", out])
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "fleet.html",
+        "healthy.html",
+        "paper.html",
+        "step.html",
+    ]
+    page = out.read_text()
+    links = re.findall(r"<a href='([^']+)'>", page)
+    assert links == ["step.html", "healthy.html", "paper.html"]
+    rows = _cells(page)
+    for row, path in zip(rows[:2], files[:2], strict=True):
+        s = _summary(path)
+        events = s["events"]
+        assert row[2] == f"{s['window'][1] - s['window'][0]:.1f}"
+        assert row[3] == str(len(events))
+        worst = min(events, key=lambda e: e["health"]) if events else None
+        assert row[4] == (str(worst["rotor"]) if worst else "")
+        assert row[6] == f"{s['capability_min']:.3f}"
+    assert rows[1][3] == "0" and rows[2][1] == "simulation"
+    # Again without --force: refused, nothing changed.
+    before = out.read_bytes()
+    again = _cli(["report", *files, "-o", out])
+    assert again.exit_code == 2 and "exists; pass --force" in again.output
+    assert out.read_bytes() == before
+
+
+def test_replay_report_of_several_logs_lists_the_failed_one(runs, tmp_path):
+    ulg = next((runs["step"].parent / "step").glob("*.ulg"))
+    bad = tmp_path / "broken.ulg"
+    bad.write_bytes(b"nothing like a ULog")
+    folder = tmp_path / "out"
+    folder.mkdir()
+    config = tmp_path / "replay.yaml"  # any px4-quadx config reads the log
+    config.write_text(yaml.safe_dump(read_yaml(packaged_config("px4-quadx"))))
+    result = _cli(["replay", ulg, bad, "--config", config, "-o", folder, "--workers", 1,
+                   "--report"])  # fmt: skip
+    assert result.exit_code == 1
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "events.csv",
+        "report.html",
+        "step.h5",
+        "step.html",
+    ]
+    rows = _cells((folder / "report.html").read_text())
+    assert rows[0][0] == "step" and rows[0][7] == "ok"
+    assert rows[1][0].endswith("broken.ulg") and "not a readable ULog file" in rows[1][7]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["missing.h5"], "RESULTS: missing.h5: no such file"),
+        (["{text}"], "not an HDF5 file"),
+        (["{step}", "-o", "nofolder/x.html"], "folder nofolder does not exist"),
+        (["{empty}"], "has no .h5 results files"),
+    ],
+)
+def test_bad_input_is_one_line_and_writes_nothing(runs, tmp_path, monkeypatch, args, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notes.txt").write_text("not results")
+    (tmp_path / "empty").mkdir()
+    names = {"text": "notes.txt", "step": runs["step"], "empty": "empty"}
+    result = _cli(["report", *(a.format(**names) for a in args)])
+    assert result.exit_code == 2
+    assert message in result.output and len(result.output.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "notes.txt"]
+
+
+# ---------------------------------------------------------------- export
+
+
+def test_export_csv_reads_back_as_the_results(runs, tmp_path):
+    path = runs["step"]
+    folder = tmp_path / "csv"
+    result = _cli(["export", path, "--csv", folder])
+    assert result.exit_code == 0, result.output
+    series = folder / "step-series.csv"
+    header = series.read_text().splitlines()[0].split(",")
+    table = np.genfromtxt(series, delimiter=",", skip_header=1)  # empty cells: NaN
+    with h5py.File(path) as f:
+        np.testing.assert_allclose(table[:, 0], f["time"][()], atol=5e-7)
+        m = f["estimate/k"].shape[1]
+        for key in ("estimate/k", "smoothed/k", "smoothed/k_std", "assessment/P"):
+            values = f[key][()].reshape(len(table), -1)
+            names = [key.replace("/", ".")] if values.shape[1] == 1 else [
+                f"{key.replace('/', '.')}_{i + 1}" for i in range(m)
+            ]  # fmt: skip
+            got = table[:, [header.index(n) for n in names]]
+            np.testing.assert_array_equal(np.isnan(got), np.isnan(values))
+            np.testing.assert_allclose(got, values, atol=5.1e-5, equal_nan=True)
+        rho = f["assessment/rho_hat_exact"][()]
+    got = table[:, header.index("assessment.rho_hat_exact")]
+    np.testing.assert_allclose(got, rho, rtol=6e-6, atol=1e-12, equal_nan=True)
+    rows = list(csv.DictReader((folder / "step-events.csv").open()))
+    events = _summary(path)["events"]
+    assert [(r["rotor"], float(r["onset_s"])) for r in rows] == [
+        (str(e["rotor"]), round(e["onset"], 3)) for e in events
+    ]
+    again = _cli(["export", path, "--csv", folder])
+    assert again.exit_code == 2 and "exists; pass --force" in again.output
+    assert _cli(["export", path, "--csv", series]).exit_code == 2  # a file, not a folder
+
+
+# ---------------------------------------------------------------- in a real browser
+
+
+def _chromium() -> str | None:
+    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable"):
+        if path := shutil.which(name):
+            return path
+    return None
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_api = pytest.importorskip(
+        "playwright.sync_api", reason="playwright not installed (pip install .[test])"
+    )
+    binary = _chromium()
+    if binary is None:
+        pytest.skip("no Chromium binary found (apt-get install chromium; .ci/run installs it)")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=binary, args=["--no-sandbox"])
+        yield b
+        b.close()
+
+
+# Canvases in the page, Bokeh rendering them inside shadow roots.
+_CANVASES = """() => { let n = 0; const walk = (root) => root.querySelectorAll('*').forEach(e => {
+  if (e.tagName === 'CANVAS' && e.width > 0 && e.height > 0) n++;
+  if (e.shadowRoot) walk(e.shadowRoot); }); walk(document); return n; }"""
+# Bokeh's plot views once every one has drawn: each figure counted once.
+_PLOTS = """() => { let n = 0; for (const v of Object.values(Bokeh.index)) {
+  const walk = (w) => { if (w.model.type === 'Figure' || w.model.constructor.__name__ === 'Figure')
+  n++; for (const c of (w.child_views || [])) walk(c); }; walk(v); } return n; }"""
+
+
+def _open(browser, path: Path) -> tuple[object, list[str], list[str]]:
+    """The page at 1366x768 once BokehJS has rendered (if it has plots): (page, console
+    errors, requests that left file://)."""
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    errors: list[str] = []
+    remote: list[str] = []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+
+    def route(r):
+        if r.request.url.startswith(("file:", "data:", "blob:")):
+            r.continue_()
+        else:
+            remote.append(r.request.url)
+            r.abort()
+
+    page.route("**/*", route)
+    page.goto(path.as_uri())
+    return page, errors, remote
+
+
+def _rendered(page, figures: int) -> None:
+    page.wait_for_function(
+        "(n) => window.Bokeh && Bokeh.index && Object.keys(Bokeh.index).length > 0", arg=figures
+    )
+    page.wait_for_function(_CANVASES.replace("return n;", f"return n >= {figures};"))
+
+
+def _not_blank(page, tmp_path: Path) -> None:
+    """A screenshot of the first screen with marks of several colours on white."""
+    import matplotlib.image
+
+    shot = tmp_path / "shot.png"
+    page.screenshot(path=str(shot))
+    image = matplotlib.image.imread(shot)[..., :3]
+    assert image.shape[:2] == (768, 1366)
+    ink = np.any(image < 0.9, axis=2).mean()
+    colours = len(np.unique((image * 15).round().reshape(-1, 3), axis=0))
+    assert ink > 0.02 and colours > 20, (ink, colours)
+
+
+def _readable(page) -> None:
+    """No horizontal scrolling at 1366 px, the header text at a readable size."""
+    width = page.evaluate("document.documentElement.scrollWidth")
+    assert width <= 1366, width
+    size = page.evaluate("parseFloat(getComputedStyle(document.body).fontSize)")
+    assert size >= 12
+
+
+@pytest.mark.parametrize(
+    "kind, figures",
+    [("step", REPLAY_PANELS), ("simulation", SIMULATION_PANELS), ("epsilon", 1), ("fit", 1)],
+)
+def test_page_renders_in_chromium(browser, runs, tmp_path, kind, figures):
+    html_path = runs[kind].with_suffix(".html")
+    if not html_path.exists():
+        assert _cli(["report", runs[kind], "-o", html_path]).exit_code == 0
+    page, errors, remote = _open(browser, html_path)
+    try:
+        _rendered(page, figures)
+        assert page.evaluate(_PLOTS) == figures
+        assert page.evaluate(_CANVASES) >= figures
+        _not_blank(page, tmp_path)
+        _readable(page)
+        if kind == "step":
+            assert page.locator("table.sortable tbody tr").count() == 1  # the events table
+    finally:
+        page.close()
+    assert errors == [] and remote == []
+
+
+def test_fleet_page_in_chromium_sorts_and_links(browser, runs, tmp_path):
+    out = tmp_path / "fleet.html"
+    assert _cli(["report", runs["step"], runs["healthy"], "-o", out]).exit_code == 0
+    page, errors, remote = _open(browser, out)
+    try:
+        names = page.locator("tbody tr td:first-child")
+        assert names.all_inner_texts() == ["step", "healthy"]
+        page.locator("th", has_text="events").click()  # ascending: the healthy log first
+        assert names.all_inner_texts() == ["healthy", "step"]
+        _readable(page)
+        page.locator("a", has_text="step").click()
+        page.wait_for_url("**/step.html")
+        _rendered(page, REPLAY_PANELS)
+        assert page.evaluate(_PLOTS) == REPLAY_PANELS
+    finally:
+        page.close()
+    assert errors == [] and remote == []
+
+
+@pytest.mark.skipif(not SHARED_LOG.is_dir() or not RFLYMAD_LOG.exists(), reason="no shared data")
+@pytest.mark.parametrize("log, config", [(SHARED_LOG, "px4-quadx"), (RFLYMAD_LOG, "rflymad-hil")])
+def test_real_log_page_shows_every_panel(browser, tmp_path, log, config):
+    out = tmp_path / "real.h5"
+    result = _cli(["replay", log, "--config", config, "-o", out, "--report"])
+    assert result.exit_code == 0, result.output
+    page_path = out.with_suffix(".html")
+    assert page_path.stat().st_size < 3e6  # the issue's size target
+    page, errors, remote = _open(browser, page_path)
+    try:
+        _rendered(page, REPLAY_PANELS)
+        assert page.evaluate(_PLOTS) == REPLAY_PANELS
+        _not_blank(page, tmp_path)
+    finally:
+        page.close()
+    assert errors == [] and remote == []
