@@ -62,7 +62,8 @@ def test_a_signal_stops_the_run_at_once(name, sig, tmp_path):
 def test_a_write_is_either_reported_or_undone(tmp_path):
     """Signals at a sweep of moments through a run and its HDF5 write: a run that reports
     "wrote" has its file in place, one that reports "interrupted" has none, and no temporary
-    file is ever left (the rename is the commit point; signals after it are not acted on)."""
+    file is ever left (the rename is the commit point; a signal after it ends the command at
+    once, saying that the file in place is complete)."""
     folder = tmp_path / "full"
     folder.mkdir()
     (folder / "long.yaml").write_text(LONG_SIM.replace("2000", "1000"))
@@ -85,6 +86,11 @@ def test_a_write_is_either_reported_or_undone(tmp_path):
         elif proc.returncode == 0:
             assert b"wrote" in out and left == ["out.h5"], (out, err, left)
             outcomes.add("written")
+        elif b"complete" in err:  # after the rename, before the summary was printed
+            assert proc.returncode == 130, err
+            assert err.strip() == b"quadcap: interrupted after writing out.h5 (complete)", err
+            assert left == ["out.h5"], left
+            outcomes.add("committed")
         else:
             assert proc.returncode == 130, err
             assert err.strip() == b"quadcap: interrupted" and b"wrote" not in out, (out, err)

@@ -66,11 +66,27 @@ class _Cli(click.Group):
                 click.echo(f"quadcap: error: {exc}", err=True)
                 sys.exit(2)
             if isinstance(exc, OSError):  # e.g. the disk filled up while writing
-                what = f"{exc.filename or ''}: {exc.strerror or exc}"
-                click.echo(f"quadcap: error: {what}", err=True)
+                click.echo(f"quadcap: error: {os_error(exc)}", err=True)
+                sys.exit(1)
+            if isinstance(exc, MemoryError):  # refused by the OS (a limit, or no memory left)
+                click.echo(f"quadcap: error: {memory_error(exc)}", err=True)
                 sys.exit(1)
             raise
+        sys.stdout.flush()
+        interrupt.ignore()  # done and flushed: the interpreter's shutdown is not interrupted
         sys.exit(result if isinstance(result, int) else 0)
+
+
+def os_error(exc: OSError) -> str:
+    """An OSError in one line: the file, when it names one, and the reason."""
+    reason = exc.strerror or (str(exc).splitlines() or [type(exc).__name__])[0]
+    return f"{exc.filename}: {reason}" if exc.filename else reason
+
+
+def memory_error(exc: MemoryError) -> str:
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    text = text if len(text) <= 120 else text[:117] + "..."
+    return f"out of memory{f' ({text})' if text else ''}"
 
 
 def interrupted() -> NoReturn:

@@ -31,6 +31,7 @@ from quadcap.schema import (
     check_list,
     check_number,
     describe,
+    key_name,
     plain,
     read_yaml,
     reference,
@@ -1315,7 +1316,7 @@ def parse_config(
     data = plain(data)
     for key in data:
         if key not in TOP_KEYS:
-            raise ConfigError(f"{key}: unknown section (allowed: {', '.join(TOP_KEYS)})")
+            raise ConfigError(f"{key_name(key)}: unknown section (allowed: {', '.join(TOP_KEYS)})")
     if data.get("airframe") is None:
         raise ConfigError("airframe: missing (required: a mapping, or {preset: NAME})")
     folder = Path(base) if base is not None else Path.cwd()

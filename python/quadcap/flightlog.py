@@ -33,7 +33,7 @@ import numpy as np
 from pyulog import ULog
 
 from quadcap.config import COMMAND_TOPICS, RATE_TOPICS, LogSettings, ThrustModel
-from quadcap.schema import ConfigError
+from quadcap.schema import ConfigError, memory_limit
 
 ATTITUDE = "vehicle_attitude"
 POSITION = "vehicle_local_position"
@@ -170,6 +170,8 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], bool]:
     header = lines[0].split(",") if lines else []
     if not header or header[0] != "timestamp":
         raise ConfigError(f"{path}: not a ulog2csv file (first column must be timestamp)")
+    if len(lines) < 2:  # a topic with no samples (NumPy would warn of the empty input)
+        return {}, cut
     try:
         values = np.loadtxt(lines[1:], delimiter=",", ndmin=2, dtype=float)
     except ValueError as exc:
@@ -312,6 +314,8 @@ def vertical(log: RawLog) -> tuple[np.ndarray, np.ndarray]:
     zv = _columns(log, POSITION, columns, ["z", "vz"])
     t, zv = _ordered(_sample_time(columns), zv)
     ok = np.all(np.isfinite(zv), axis=1)
+    if not ok.any():
+        raise ConfigError(f"{log.path}: topic {POSITION} has no sample with finite z and vz")
     return t[ok], -zv[ok]
 
 
@@ -501,6 +505,42 @@ def check_thrust_model(model: ThrustModel, f_max: np.ndarray, fac: float, where:
         )
 
 
+MIN_STEP = 1e-4  # s: no body-rate topic is logged faster than 10 kHz
+MAX_CLOCK_ROWS = 20_000_000  # rows of one replay clock (5.5 h at 1 kHz)
+
+
+def clock_bytes(rows: int, rotors: int) -> float:
+    """Peak memory of replaying `rows` clock rows: the aligned log (about 22 + 2 m doubles a
+    row), and each pass's core arrays (about 54 + 4 m) held twice while they are placed on the
+    clock, for the causal pass and the smoothed one."""
+    return 8.0 * rows * ((22 + 2 * rotors) + 4 * (54 + 4 * rotors))
+
+
+def check_clock(
+    log: RawLog, topic: str, dt: float, rows: int, rotors: int, times: dict[str, np.ndarray]
+) -> None:
+    """ConfigError, before anything is allocated, when the clock is absurd: a step below
+    MIN_STEP (samples in bursts), or more rows than MAX_CLOCK_ROWS or half the memory allows
+    (a jump of the timestamps); the message names the longest gap between samples."""
+    if dt < MIN_STEP:
+        raise ConfigError(
+            f"{log.path}: topic {topic} has a median step of {dt * 1e6:.3g} us (samples in "
+            f"bursts?); expected at least {MIN_STEP * 1e6:.0f} us"
+        )
+    need, memory = clock_bytes(rows, rotors), memory_limit()
+    if rows <= MAX_CLOCK_ROWS and need <= memory / 2:
+        return
+    gaps = {name: np.diff(t) for name, t in times.items() if len(t) > 1}
+    name = max(gaps, key=lambda k: gaps[k].max())
+    at = int(np.argmax(gaps[name]))
+    raise ConfigError(
+        f"{log.path}: the clock would have {rows:,} rows of {dt * 1e3:.3g} ms (about "
+        f"{need / 1e9:,.3g} GB; at most {MAX_CLOCK_ROWS:,} rows and half the memory, "
+        f"{memory / 2e9:.3g} GB); the longest gap: {gaps[name][at]:,.4g} s in {name} at "
+        f"{times[name][at]:,.3f} s (use --start/--end)"
+    )
+
+
 def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     """States and thrust commands of a raw log on the clock of its body-rate topic, inside the
     flight window. `f_max` (N, airframe order) scales the thr_mdl_fac model."""
@@ -545,6 +585,8 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
             f"overlap from {first:.3f} s to {last:.3f} s, less than one step of {dt:.4f} s)"
         )
     n = int(math.floor((last - first) / dt + 1e-9)) + 1
+    topics = {ATTITUDE: t_att, rate_topic: t_rate, POSITION: t_pos, command_topic: t_cmd}
+    check_clock(log, rate_topic, dt, n, m, topics)
     time = first + dt * np.arange(n)
 
     x = np.empty((n, 8))

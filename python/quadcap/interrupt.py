@@ -14,10 +14,12 @@ Under the command line (`install`), writing a result file is `deferred`: a signa
 write is held (raised inside h5py it could be swallowed by a callback, "Exception ignored") and
 acted on at the writer's next `checkpoint` (between datasets, or at once while a run that
 streams to the file computes its next stretch in `call`) or when it returns, before the rename:
-the temporary file is removed and the command reports "interrupted". After `finishing` (just
-before the rename) signals are no-ops: the file in place is final and the command goes on to
-report it. So a completed write is never reported as interrupted and an
-interrupted one never as written.
+the temporary file is removed and the command reports "interrupted". During the commit
+(`finishing` to `committed`: the renames) signals are held; after it a signal ends the command
+at once, saying that the files in place are complete, even while it is blocked writing to a
+full pipe. So a completed write is never reported as interrupted, an interrupted one never as
+written, and a signal is never ignored. SIGHUP (a closed terminal or ssh session) is handled
+like SIGTERM.
 """
 
 from __future__ import annotations
@@ -34,12 +36,25 @@ T = TypeVar("T")
 POLL = 0.05  # s between looks at the worker and the progress count
 EXIT_CODE = 130  # an interrupted command: 128 + SIGINT, as shells report Ctrl-C
 MESSAGE = "quadcap: interrupted"  # on stderr
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 _finishing = False
+_committed: list[str] | None = None  # the files in place once the commit is over
 _held = {"depth": 0, "pending": False}
 
 
+def _leave_committed() -> NoReturn:
+    """A signal after the commit: ends the command at once (no flush: stdout may be a full
+    pipe), saying that its files are in place."""
+    files = ", ".join(_committed or [])
+    os.write(2, f"{MESSAGE} after writing {files} (complete)\n".encode(errors="replace"))
+    os._exit(EXIT_CODE)
+
+
 def _on_signal(signum: int, frame: Any) -> None:
-    if _finishing:
+    if _committed is not None:
+        _leave_committed()
+    if _finishing:  # renaming the outputs into place: acted on when that is done
+        _held["pending"] = True
         return
     if _held["depth"]:
         _held["pending"] = True
@@ -69,12 +84,13 @@ def deferred() -> Iterator[None]:
 
 
 def install() -> None:
-    """Ctrl-C and SIGTERM raise KeyboardInterrupt until `finishing` (the CLI calls this)."""
-    global _finishing
-    _finishing = False
+    """Ctrl-C, SIGTERM and SIGHUP raise KeyboardInterrupt until `finishing` (the CLI calls
+    this)."""
+    global _finishing, _committed
+    _finishing, _committed = False, None
     _held.update(depth=0, pending=False)
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
+    for sig in SIGNALS:
+        signal.signal(sig, _on_signal)
 
 
 def by_signal(exc: BaseException) -> bool:
@@ -91,11 +107,29 @@ def by_signal(exc: BaseException) -> bool:
 
 
 def worker() -> None:
-    """A worker process of a command (its pool's initializer): Ctrl-C, which reaches the whole
-    process group, is ignored and SIGTERM kills. The command stops its workers itself when
+    """A worker process of a command (run first in it): Ctrl-C and a hang-up, which reach the
+    whole process group, are ignored, SIGTERM kills, and so does the death of the command (Linux
+    PR_SET_PDEATHSIG), so no worker outlives it. The command stops its workers itself when
     interrupted (terminates them) and removes what they wrote (formats.hdf5.together)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent()
+
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _die_with_parent() -> None:
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    parent = os.getppid()
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent:  # the command died before the call: nothing would signal us
+        os._exit(1)
 
 
 def leave() -> NoReturn:
@@ -110,13 +144,30 @@ def leave() -> NoReturn:
 
 
 def finishing() -> None:
-    """A result is about to be renamed into place: from now on the command completes (no-op
+    """Results are about to be renamed into place: a signal is held until `committed` (no-op
     unless `install` replaced the handlers)."""
     global _finishing
     _finishing = signal.getsignal(signal.SIGINT) is _on_signal
-    if _finishing:  # ignored by the OS, so that interpreter shutdown cannot reinstate the default
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def committed(paths: list[str]) -> None:
+    """The results `paths` are in place: a signal from now on (or one held during the renames)
+    ends the command at once, saying so."""
+    global _committed, _finishing
+    if not _finishing:
+        return
+    _committed = [*(_committed or []), *paths]
+    _finishing = False
+    if _held["pending"]:
+        _leave_committed()
+
+
+def ignore() -> None:
+    """The command has completed and flushed its output: signals are ignored while the
+    interpreter shuts down (which would otherwise reinstate their default, death by signal)."""
+    if signal.getsignal(signal.SIGINT) is _on_signal:
+        for sig in SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def call(

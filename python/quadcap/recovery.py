@@ -24,7 +24,7 @@ import numpy as np
 from quadcap import _core, interrupt
 from quadcap.airframe import Airframe
 from quadcap.config import DEFAULT_HORIZON, DEFAULT_STEPS, MAX_HORIZON, MAX_ZOH_STEPS
-from quadcap.schema import ConfigError, check_number
+from quadcap.schema import ConfigError, check_number, memory_limit
 
 FacetTable = _core.FacetTable
 
@@ -94,10 +94,8 @@ def table_bytes(rows: float, rotors: int, generators: int) -> float:
 
 
 def physical_memory() -> float:
-    try:
-        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
-        return 8e9
+    """The memory the enumeration may plan on (`ulimit -v` included)."""
+    return memory_limit()
 
 
 def estimate_enumeration(

@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import functools
 import multiprocessing
+import multiprocessing.connection
 import os
+import signal
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -238,9 +241,10 @@ def summarise(
     p = np.where(valid, a[replay_format.P], np.nan)
     rho = np.where(valid, a[replay_format.RHO_EXACT], np.nan)
     i_min = int(np.nanargmin(p)) if np.isfinite(p).any() else 0
-    lost = next((s for s in stretches if s.reason != diagnosis.GROUND and s.start > 0), None)
+    lost = next((s for s in stretches if s.reason not in diagnosis.ON_GROUND and s.start > 0), None)
     last = stretches[-1] if stretches else None
-    landed = last if last and last.reason == diagnosis.GROUND and last.stop == len(time) else None
+    on_ground = last is not None and last.reason in diagnosis.ON_GROUND
+    landed = last if on_ground and last.stop == len(time) and last.start > 0 else None
     return {
         "log": flight.identity,
         "airframe": run.plan.config.airframe.name,
@@ -261,7 +265,9 @@ def summarise(
         "control_lost": None
         if lost is None
         else {"time": float(time[lost.start]), "reason": lost.reason},
-        "touchdown": None if landed is None or landed.start == 0 else float(time[landed.start]),
+        "touchdown": None
+        if landed is None or landed.contact is None
+        else float(time[landed.contact]),
         "events": diagnosis.fault_events(time, k, k_std, valid, stretches, rule),
         "capability_min": float(p[i_min]) if np.isfinite(p).any() else None,
         "capability_min_time": float(time[i_min]),
@@ -370,9 +376,28 @@ def replay_one(
     try:
         run = replay(path, p, start, end, causal)
         write_results(run, output)
-    except (ValueError, OSError) as exc:  # ConfigError, a core argument check, an I/O error
-        return {"log": str(path), "status": "error", "error": str(exc), "output": None}
+    except Exception as exc:  # any failure of one log is its row; the others go on
+        return error_row(path, exc)
     return {"log": str(path), "status": "ok", "output": str(output), "summary": run.summary}
+
+
+def error_row(path: str | Path, exc: BaseException | str) -> dict[str, Any]:
+    """The table row of a log that failed: the error in one line. A ConfigError or a core
+    argument check names the log already; an I/O error names its file; anything else (out of
+    memory, a bug, a worker that died) is named with the log."""
+    if isinstance(exc, str):
+        text = f"{path}: {exc}"
+    elif isinstance(exc, ValueError):
+        text = str(exc)
+    elif isinstance(exc, OSError) and exc.strerror:
+        text = f"{exc.filename or path}: {exc.strerror}"
+    elif isinstance(exc, MemoryError):
+        text = f"{path}: out of memory ({exc or 'no detail'})"
+    else:
+        text = f"{path}: {type(exc).__name__}: {exc}"
+    line = text.splitlines()[0] if text else str(path)
+    line = line if len(line) <= 300 else line[:297] + "..."
+    return {"log": str(path), "status": "error", "error": line, "output": None}
 
 
 def replay_many(
@@ -388,14 +413,18 @@ def replay_many(
 ) -> list[dict[str, Any]]:
     """Rows of `replay_one` for every log (in order): on `workers` processes (default: every
     core), or as one task per log on the Dask cluster at `scheduler`. progress(1) is called as
-    each log's row comes in."""
+    each log's row comes in. Whatever happens to one log (an error, a worker killed, a Dask
+    task lost) is its row; the others go on."""
     check_window(start, end)
     jobs = list(zip(logs, outputs, strict=True))
 
     def collect(waits: list[Callable[[], dict[str, Any]]]) -> list[dict[str, Any]]:
         rows = []
-        for wait in waits:  # in order, each as it completes
-            rows.append(wait())
+        for (log, _), wait in zip(jobs, waits, strict=True):  # in order, each as it completes
+            try:
+                rows.append(wait())
+            except Exception as exc:  # a lost Dask task, a worker that died
+                rows.append(error_row(log, exc))
             if progress is not None:
                 progress(1)
         return rows
@@ -418,29 +447,69 @@ def replay_many(
         return collect(
             [functools.partial(replay_one, log, p, start, end, out, causal) for log, out in jobs]
         )
-    # Interrupted, the command stops its workers at once (a log's C++ loop cannot be left
-    # otherwise); what they had written is removed (formats.hdf5.together). A signal during
-    # the forks is held: raised in the fork hooks it would be swallowed ("Exception ignored").
-    pool = None
+    return _in_processes([(log, p, start, end, out, causal) for log, out in jobs], count, progress)
+
+
+def _worker(send: Any, args: tuple) -> None:
+    """A worker process: one log's row, sent to the command."""
+    interrupt.worker()
+    send.send(replay_one(*args))
+    send.close()
+
+
+def _in_processes(
+    jobs: list[tuple], count: int, progress: Callable[[int], None] | None
+) -> list[dict[str, Any]]:
+    """`replay_one(*job)` for each job, in a process of its own, `count` at a time: a worker
+    that dies (killed, out of memory, a crash in C++) is its log's error row. Interrupted, the
+    command stops its workers at once (a log's C++ loop cannot be left otherwise); what they had
+    written is removed (formats.hdf5.together)."""
+    context = multiprocessing.get_context()
+    rows: list[dict[str, Any] | None] = [None] * len(jobs)
+    waiting = list(range(len(jobs)))
+    running: dict[Any, tuple[int, Any]] = {}  # receiving end -> (job, process)
     try:
-        with interrupt.deferred():
-            pool = multiprocessing.Pool(count, initializer=interrupt.worker)
-        rows = collect(
-            [
-                pool.apply_async(replay_one, (log, p, start, end, out, causal)).get
-                for log, out in jobs
-            ]
-        )
+        while waiting or running:
+            while waiting and len(running) < count:
+                i = waiting.pop(0)
+                receive, send = context.Pipe(duplex=False)
+                # A signal during the fork is held: raised in the fork hooks it would be
+                # swallowed ("Exception ignored").
+                with interrupt.deferred():
+                    process = context.Process(target=_worker, args=(send, jobs[i]), daemon=True)
+                    process.start()
+                send.close()
+                running[receive] = (i, process)
+            for ready in cast(
+                "list[Connection]", multiprocessing.connection.wait(list(running), interrupt.POLL)
+            ):
+                i, process = running.pop(ready)
+                try:
+                    rows[i] = ready.recv()
+                except (EOFError, OSError):  # it died before sending its row
+                    process.join()
+                    rows[i] = error_row(jobs[i][0], _death(process.exitcode))
+                ready.close()
+                process.join()
+                if progress is not None:
+                    progress(1)
     except BaseException:
-        if pool is not None:
-            pool.terminate()
+        for _, process in running.values():
+            process.terminate()
+        for _, process in running.values():
+            process.join()
         raise
-    else:
-        pool.close()
-    finally:
-        if pool is not None:
-            pool.join()
-    return rows
+    return [row for row in rows if row is not None]
+
+
+def _death(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        return f"its worker process was killed ({name}); nothing was written for it"
+    return f"its worker process ended (exit code {code}) without a result"
 
 
 EVENTS_TABLE = "events.csv"  # the table of several logs' events, beside their results files
@@ -489,9 +558,11 @@ def replay_logs(
         with together():  # every results file and the events table appear together
             files = [staged(out) for out in outputs]
             rows = replay_many(logs, p, files, start, end, workers, scheduler, progress, causal)
-            for row, out in zip(rows, outputs, strict=True):
+            for row, file, out in zip(rows, files, outputs, strict=True):
                 if row["output"] is not None:
                     row["output"] = str(out)
+                else:  # an error writing names the results file, not its staged name
+                    row["error"] = row["error"].replace(str(file), str(out))
             replay_format.write_events(table, rows)
         return rows
     with together():  # the results file and its events table appear together

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,12 +27,60 @@ CONFIG_SUFFIX = ".yaml"
 MAX_CONFIG_BYTES = 1 << 20  # a config is a page of YAML, not a data set
 MAX_LIST = 10_000  # longest list a config key may hold (checked before its elements)
 MAX_DEPTH = 32  # deepest nesting of YAML collections (PyYAML composes recursively)
+MAX_NAME = 40  # characters of a key or value quoted in a message
 # libyaml's parser when PyYAML has it (5x faster on a long list), else the pure-Python one.
-_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_BASE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _DuplicateKey(Exception):
+    """A mapping names a key twice (raised inside PyYAML's constructor, reported by read_yaml)."""
+
+    def __init__(self, key: Any, first: int, second: int) -> None:
+        super().__init__(key)
+        self.key, self.first, self.second = key, first, second
+
+
+class _Loader(_BASE_LOADER):  # type: ignore[misc, valid-type]
+    """The safe loader, refusing a key given twice in one mapping (PyYAML keeps the last)."""
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            lines: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                line = key_node.start_mark.line + 1
+                try:
+                    if key in lines:
+                        raise _DuplicateKey(key, lines[key], line)
+                    lines[key] = line
+                except TypeError:  # an unhashable key: PyYAML's own error reports it
+                    break
+        return super().construct_mapping(node, deep)
+
+
+_LOADER: Any = _Loader
 
 
 class ConfigError(ValueError):
     """A config or argument value that quadcap cannot use; the message names it."""
+
+
+def memory_limit() -> float:
+    """Bytes this process may use: the physical memory, or less under a limit (`ulimit -v`)."""
+    try:
+        limit = float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        limit = 8e9
+    try:
+        import resource
+
+        for which in (resource.RLIMIT_AS, resource.RLIMIT_DATA):
+            soft = resource.getrlimit(which)[0]
+            if soft != resource.RLIM_INFINITY:
+                limit = min(limit, float(soft))
+    except (ImportError, ValueError, OSError):  # pragma: no cover - non-POSIX
+        pass
+    return limit
 
 
 def describe(value: Any) -> str:
@@ -41,7 +90,15 @@ def describe(value: Any) -> str:
     if isinstance(value, dict) and len(value) > 8:
         return f"a mapping of {len(value)} keys"
     text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
+    return text if len(text) <= MAX_NAME else text[: MAX_NAME - 3] + "..."
+
+
+def key_name(key: Any) -> str:
+    """A config key as a message names it: as written when it is a short printable string,
+    else escaped and cut (a key may hold a newline, or 200,000 characters)."""
+    if isinstance(key, str) and key.isprintable() and len(key) <= MAX_NAME:
+        return key
+    return describe(key if isinstance(key, str) else str(key))
 
 
 def check_number(
@@ -278,7 +335,7 @@ class Table:
         names = [k.name for k in self.keys]
         for key in data:
             if key not in names:
-                where = f"{path}.{key}" if path else str(key)
+                where = f"{path}.{key_name(key)}" if path else key_name(key)
                 raise ConfigError(f"{where}: unknown key (allowed: {', '.join(names)})")
         values: dict[str, Any] = {}
         for k in self.keys:
@@ -361,6 +418,11 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
             elif isinstance(event, yaml.CollectionEndEvent):
                 depth -= 1
         data = yaml.load(text, Loader=_LOADER)  # noqa: S506 - a safe loader
+    except _DuplicateKey as exc:
+        raise ConfigError(
+            f"{path}:{exc.second}: key {key_name(exc.key)} given twice (first on line "
+            f"{exc.first}); YAML would keep only the last"
+        ) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import glob
+import io
 import os
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -40,11 +41,24 @@ def h5py_string() -> Any:
     return _STRING
 
 
+# The outputs checked not to exist (no --force), by absolute path, and the option naming each:
+# their commit must not replace a file that appeared since (another run writing the same name).
+_exclusive: dict[str, str] = {}
+NAME_MAX = 255  # bytes of a file name on Linux and macOS file systems
+_TEMPORARY_EXTRA = len(".") + len(".XXXXXXXX.tmp")  # what the temporary adds to a name
+
+
 def check_output(path: str | Path, option: str, force: bool = False) -> Path:
     """An output file that can be written: its folder exists and is writable, it is not a folder,
-    and it does not exist unless `force`. Called before any computation."""
+    and it does not exist unless `force`. Called before any computation; without `force` the
+    commit (`atomic_path`, `together`) refuses a file of that name that appeared since."""
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
+    if len(os.fsencode(path.name)) + _TEMPORARY_EXTRA > NAME_MAX:
+        raise ConfigError(
+            f"{option}: file name {describe(path.name)} is too long "
+            f"({len(os.fsencode(path.name))} bytes; at most {NAME_MAX - _TEMPORARY_EXTRA})"
+        )
     if path.is_dir():
         raise ConfigError(f"{option}: {path} is a directory, expected a file name")
     if not folder.is_dir():
@@ -57,7 +71,52 @@ def check_output(path: str | Path, option: str, force: bool = False) -> Path:
         raise ConfigError(f"{option}: folder {folder} is not writable ({exc.strerror})") from None
     os.close(fd)
     os.unlink(probe)
+    if force:
+        _exclusive.pop(os.path.abspath(path), None)
+    else:
+        _exclusive[os.path.abspath(path)] = option
     return path
+
+
+def _commit(pairs: Sequence[tuple[Path, Path]]) -> None:
+    """Moves each temporary to its name; the commit point of a command. A name checked without
+    --force (`check_output`) is taken with an exclusive hard link, which fails if a file of
+    that name appeared meanwhile: then the names already linked are removed again, and the
+    ConfigError says so (the temporaries are removed by the caller). Signals are held until
+    every name is in place (`interrupt.finishing`), and then end the command at once."""
+    interrupt.finishing()
+    linked: list[Path] = []
+    try:
+        for tmp, path in sorted(pairs, key=lambda p: os.path.abspath(p[1]) not in _exclusive):
+            option = _exclusive.get(os.path.abspath(path))
+            if option is None:
+                os.replace(tmp, path)
+                continue
+            try:
+                os.link(tmp, path)
+            except FileExistsError:
+                raise ConfigError(
+                    f"{option}: {path} was created by another program while this run "
+                    "worked; it is kept and nothing was written (pass --force to replace it)"
+                ) from None
+            except OSError:  # no hard links on this file system: check, then rename
+                if os.path.lexists(path):
+                    raise ConfigError(
+                        f"{option}: {path} was created by another program while this run "
+                        "worked; it is kept and nothing was written (pass --force to replace it)"
+                    ) from None
+                os.replace(tmp, path)
+                continue
+            linked.append(path)
+            os.unlink(tmp)
+    except BaseException:
+        for path in linked:
+            with contextlib.suppress(OSError):
+                os.unlink(path)
+        raise
+    for _, path in pairs:
+        _exclusive.pop(os.path.abspath(path), None)
+    interrupt.committed([str(path) for _, path in pairs])
 
 
 @contextlib.contextmanager
@@ -72,14 +131,17 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would outlive the rename
     try:
-        with interrupt.deferred():  # a signal while writing: acted on here, before the rename
-            yield Path(tmp)
+        try:
+            with interrupt.deferred():  # a signal while writing: acted on here, before the rename
+                yield Path(tmp)
+        except OSError as exc:  # a full disk, a file-size limit: named by the output's name
+            raise _named(exc, path) from None
         if _together is None:
-            interrupt.finishing()  # once renamed, the file is reported, not interrupted
-        elif path not in (t for t, _ in _together):  # a staged path is completed at once
+            _commit([(Path(tmp), path)])
+        elif path in (t for t, _ in _together):  # a staged path is completed at once
+            os.replace(tmp, path)
+        else:
             _together.append((Path(tmp), path))  # renamed with the group
-            return
-        os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
@@ -102,18 +164,27 @@ def together() -> Iterator[None]:
     _together = pending
     try:
         yield
-        interrupt.finishing()
-        for tmp, path in pending:
-            if tmp.exists():  # a staged file no worker wrote (its log failed) is not an output
-                os.replace(tmp, path)
+        # a staged file no worker wrote (its log failed) is not an output
+        _commit([(tmp, path) for tmp, path in pending if tmp.exists()])
     except BaseException:
-        for tmp, _ in pending:  # and the temporaries of a worker stopped while writing one
-            for path in (tmp, *tmp.parent.glob(f".{glob.escape(tmp.name)}.*.tmp")):
-                with contextlib.suppress(FileNotFoundError):
-                    os.unlink(path)
+        _remove(pending, staged_too=True)
         raise
+    else:
+        _remove(pending, staged_too=False)  # the temporaries of a worker that died writing
     finally:
         _together = None
+
+
+def _remove(pending: list[tuple[Path, Path]], staged_too: bool) -> None:
+    """Removes the temporaries a group left: those of workers stopped while writing a staged
+    file, and with `staged_too` the files not committed."""
+    for tmp, _ in pending:
+        for path in (
+            *((tmp,) if staged_too else ()),
+            *tmp.parent.glob(f".{glob.escape(tmp.name)}.*.tmp"),
+        ):
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(path)
 
 
 def staged(path: str | Path) -> Path:
@@ -127,18 +198,76 @@ def staged(path: str | Path) -> Path:
     return tmp
 
 
+def _named(exc: OSError, path: Path) -> OSError:
+    """`exc` as an OSError naming the output `path` (not its temporary, or nothing)."""
+    if exc.errno is None:
+        return OSError(f"{path}: {str(exc).splitlines()[0] if str(exc) else 'write failed'}")
+    return OSError(exc.errno, os.strerror(exc.errno), str(path))
+
+
+class _Guarded(io.FileIO):
+    """The file under an HDF5 file being written (h5py's fileobj driver). A failed write (a full
+    disk, a file-size limit) is recorded, not handed to HDF5: after a failed write HDF5 cannot
+    close the file, h5py then reports "Exception ignored" for every object it frees, and the
+    library's own clean-up at exit crashes on the half-closed file (SIGSEGV). The writer stops
+    at its next dataset (`check_written`), HDF5 closes the file into the void, and the error is
+    raised then."""
+
+    error: OSError | None = None
+
+    def write(self, data: Any) -> int:
+        view = memoryview(data).cast("B")
+        done = 0
+        try:
+            while done < len(view) and self.error is None:  # a raw write may be partial
+                done += super().write(view[done:]) or 0
+        except OSError as exc:
+            self.error = exc
+        return len(view)
+
+    def truncate(self, size: int | None = None) -> int:
+        try:
+            return super().truncate(size)
+        except OSError as exc:
+            self.error = self.error or exc
+            return self.tell() if size is None else size
+
+
+_writing: list[_Guarded] = []  # the files of the results being written
+
+
+def check_written() -> None:
+    """Raises the write error of a results file being written, if one happened."""
+    for raw in _writing:
+        if raw.error is not None:
+            raise raw.error
+
+
 @contextlib.contextmanager
 def create(
     path: str | Path, kind: str, *, config_text: str, seed: int | None
 ) -> Iterator[h5py.File]:
     """A new results file of `kind` with the root attributes, written atomically."""
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs[KIND] = kind
-        f.attrs["config"] = config_text
-        f.attrs["quadcap_version"] = package_version()
-        f.attrs["seed"] = -1 if seed is None else seed
-        f.attrs["created"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
-        yield f
+    with atomic_path(path) as tmp:
+        raw = _Guarded(tmp, "r+b")
+        _writing.append(raw)
+        try:
+            with h5py.File(raw, "w") as f:
+                f.attrs[KIND] = kind
+                f.attrs["config"] = config_text
+                f.attrs["quadcap_version"] = package_version()
+                f.attrs["seed"] = -1 if seed is None else seed
+                f.attrs["created"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+                yield f
+        except Exception:
+            if raw.error is not None:  # the cause, whatever HDF5 made of it
+                raise raw.error from None
+            raise
+        finally:
+            _writing.remove(raw)
+            raw.close()
+        if raw.error is not None:  # in HDF5's last flush, as the file closed
+            raise raw.error
 
 
 def labels(f: h5py.File, name: str, values: Any, units: str = "") -> h5py.Dataset:
@@ -186,6 +315,7 @@ def growing(
 def grow(ds: h5py.Dataset, rows: Any) -> None:
     """Appends rows to a `growing` series."""
     interrupt.checkpoint()  # a signal held during the write takes effect between datasets
+    check_written()
     rows = np.asarray(rows)
     start = ds.shape[0]
     ds.resize(start + len(rows), axis=0)
@@ -202,6 +332,7 @@ def series(
 ) -> h5py.Dataset:
     """A dataset with units, its axes attached to the given dimension scales (None: none)."""
     interrupt.checkpoint()  # a signal held during the write takes effect between datasets
+    check_written()
     ds = group.create_dataset(name, data=np.asarray(data))
     ds.attrs["units"] = units
     for axis, scale in enumerate(dims):

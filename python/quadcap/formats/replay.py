@@ -97,6 +97,40 @@ def write(
         f.attrs["summary"] = json.dumps(summary)
 
 
+def _number(value: Any, null: bool = False) -> bool:
+    return (value is None and null) or (
+        isinstance(value, (int, float)) and not isinstance(value, bool)
+    )
+
+
+def _is_event(e: Any) -> bool:
+    """A fault event of the summary as readers use it (rotor, onset, end, health)."""
+    return (
+        isinstance(e, dict)
+        and isinstance(e.get("rotor"), int)
+        and _number(e.get("onset"))
+        and _number(e.get("end"), null=True)
+        and _number(e.get("health"))
+    )
+
+
+def _is_span(s: Any) -> bool:
+    return isinstance(s, list) and len(s) == 2 and all(_number(v) for v in s)
+
+
+simulation.LAYOUTS[KIND] = (
+    (MEASURED_X, ESTIMATE_X, ESTIMATE_K, ESTIMATE_K_STD, COMMAND_F, P, RHO_FIT, RHO_EXACT),
+    {
+        "airframe": (str,),
+        "log": (dict,),
+        "events": lambda v: isinstance(v, list) and all(_is_event(e) for e in v),
+        "hover_infeasible": lambda v: isinstance(v, list) and all(_is_span(s) for s in v),
+        "capability_min": simulation.NUMBER_OR_NULL,
+        "rho_hat_exact_min": simulation.NUMBER_OR_NULL,
+    },
+)
+
+
 def read(
     path: str | Path, option: str = "RESULTS", envelope: int | None = None
 ) -> simulation.Results:

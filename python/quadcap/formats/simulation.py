@@ -21,17 +21,18 @@ from __future__ import annotations
 import contextlib
 import json
 import shutil
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
 
 from quadcap import interrupt
 from quadcap.airframe import FAULT_CHANNELS, FAULT_UNITS, STATE_UNITS, STATES
 from quadcap.formats import hdf5
-from quadcap.schema import ConfigError
+from quadcap.schema import ConfigError, describe
 
 KIND = "simulation"
 TRUTH_X, TRUTH_K = "truth/x", "truth/k"
@@ -206,26 +207,101 @@ def read(
     equal spans of rows, plus the first and last row. A figure of the envelope looks like one
     of every row: each pixel column still spans the extremes of every trace."""
     with hdf5.open_results(path, kinds, option) as f:
-        datasets, units = {}, {}
-        for group in GROUPS:
-            if group in f:
-                for name, ds in f[group].items():
-                    datasets[f"{group}/{name}"] = ds
-                    units[f"{group}/{name}"] = hdf5.text_attr(ds, "units")
-        for key in (ESTIMATE_X, ESTIMATE_K, P, RHO_EXACT):
-            if key not in datasets:
-                raise KeyError(f"no dataset {key}")
+        required, summary_types = LAYOUTS.get(hdf5.text_attr(f, hdf5.KIND), SHARED_LAYOUT)
+        datasets, units = _series(f, required)
         n = f[hdf5.TIME].shape[0]
         if envelope is None or n <= 2 * envelope:
             time, arrays = f[hdf5.TIME][()], {k: ds[()] for k, ds in datasets.items()}
         else:
             time, arrays = _read_envelope(f[hdf5.TIME], datasets, -(-n // envelope))
-        summary = json.loads(hdf5.text_attr(f, "summary", "{}"))
+        summary = _summary(f, summary_types)
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         assessment = dict(f["assessment"].attrs)
         return Results(
             hdf5.text_attr(f, hdf5.KIND), time, arrays, units, summary, attrs, assessment
         )
+
+
+NUMBER_OR_NULL = (int, float, type(None))
+Check = tuple[type, ...] | Callable[[Any], bool]  # JSON types, or a test of the value
+SHARED_LAYOUT: tuple[tuple[str, ...], dict[str, Check]] = (
+    (ESTIMATE_X, ESTIMATE_K, P, RHO_EXACT),
+    {},
+)
+# By kind of file this reader serves (formats.replay adds its own): the series that must be
+# there, and the summary's keys the readers use with the JSON types each may take.
+LAYOUTS: dict[str, tuple[tuple[str, ...], dict[str, Check]]] = {
+    KIND: (
+        tuple(RESULT_FIELDS),
+        {
+            "airframe": (str,),
+            "seed": NUMBER_OR_NULL,
+            "fault_onset": NUMBER_OR_NULL,
+            "p_zero_time": NUMBER_OR_NULL,
+            "altitude_error_time": NUMBER_OR_NULL,
+            "crash_time": NUMBER_OR_NULL,
+        },
+    )
+}
+
+
+def _series(f: Any, required: tuple[str, ...]) -> tuple[dict[str, Any], dict[str, str]]:
+    """The time series of a file by key, with their units, checked against the layout before
+    anything is read: `required` present, each a numeric dataset with a row per `time` and the
+    columns of its name (`layout`). ValueError (a damaged file) otherwise."""
+    if not isinstance(f.get(hdf5.TIME, getlink=False), h5py.Dataset) or f[hdf5.TIME].ndim != 1:
+        raise ValueError(f"{hdf5.TIME} is not a 1-D dataset")
+    n = f[hdf5.TIME].shape[0]
+    rotors = f["rotor"].shape[0] if isinstance(f.get("rotor"), h5py.Dataset) else None
+    datasets, units = {}, {}
+    for group in GROUPS:
+        if group not in f:
+            continue
+        if not isinstance(f[group], h5py.Group):
+            raise ValueError(f"{group} is a dataset, expected a group")
+        for name, ds in f[group].items():
+            key = f"{group}/{name}"
+            if not isinstance(ds, h5py.Dataset):
+                raise ValueError(f"{key} is a group, expected a dataset")
+            columns, scale = layout(name, rotors or 0)
+            known = scale is not None and (scale != "rotor" or rotors is not None)
+            if (
+                ds.dtype.kind not in "fiu"
+                or ds.ndim < 1
+                or ds.shape[0] != n
+                or (known and ds.shape[1:] != columns)
+            ):
+                want = f"({n}, {', '.join(map(str, columns))})" if known else f"{n} rows"
+                raise ValueError(
+                    f"{key} has shape {ds.shape} of {ds.dtype}, expected {want} of numbers"
+                )
+            datasets[key] = ds
+            units[key] = hdf5.text_attr(ds, "units")
+    missing = [key for key in required if key not in datasets]
+    if missing:
+        raise ValueError(f"no dataset {missing[0]}")
+    return datasets, units
+
+
+def _summary(f: Any, types: dict[str, Check]) -> dict[str, Any]:
+    """The `summary` attribute: a JSON object whose keys have the types the readers use."""
+    try:
+        summary = json.loads(hdf5.text_attr(f, "summary", "{}"))
+    except ValueError:
+        raise ValueError("the summary attribute is not JSON") from None
+    if not isinstance(summary, dict):
+        raise ValueError("the summary attribute is not a JSON object")
+    for key, allowed in types.items():
+        value = summary.get(key)
+        if key not in summary:
+            continue
+        if callable(allowed):
+            ok = allowed(value)
+        else:
+            ok = isinstance(value, allowed) and (bool in allowed or not isinstance(value, bool))
+        if not ok:
+            raise ValueError(f"summary {key} is {describe(value)}")
+    return summary
 
 
 def envelope_rows(values: np.ndarray, spans: int) -> np.ndarray:
