@@ -34,17 +34,42 @@ def test_tumble_free_fall_and_ground_are_found_with_their_reasons():
     f[roll] /= np.cos(np.radians(75.0))
     fall = (time >= 12) & (time < 13)
     x[fall, 7] = -G * (time[fall] - 12)  # no force at all for a second: free fall
-    x[time >= 13, 7] = x[fall, 7][-1]  # then a steady descent
+    x[(time >= 13) & (time < 25), 7] = x[fall, 7][-1]  # then a steady descent
+    x[:, 3] = 10.0 + np.cumsum(x[::-1, 7])[::-1] / -50.0  # down to 10 m at 25 s
     f[time >= 25] = 0.1 * MASS * G / M  # motors idle, the vehicle does not fall: on the ground
     stretches = diagnosis.outside_hover_model(time, x, f, MASS, G, RULE)
     reasons = [(s.reason, time[s.start]) for s in stretches]
     assert reasons[0][0] == diagnosis.ATTITUDE and reasons[0][1] == pytest.approx(5.0)
     assert reasons[1][0] == diagnosis.FREE_FALL
     assert 11.7 <= reasons[1][1] <= 12.3  # the 0.5 s averaging window blurs the edge
-    assert reasons[-1][0] == diagnosis.GROUND
+    # the last metre of the descent takes 0.1 s: near the ground, then on it
+    assert reasons[-1][0] in diagnosis.ON_GROUND
     assert 24.7 <= reasons[-1][1] <= 25.01
+    assert 24.7 <= time[stretches[-1].contact] <= 25.01
     mask = diagnosis.assessable(len(time), stretches)
     assert mask[(time > 8) & (time < 10)].all() and not mask[time > 26].any()
+
+
+def test_ground_effect_band_on_take_off_and_landing():
+    """On the ground at 0 m to 5 s, a climb at 0.5 m/s to 10 m, a hover, a descent at 0.5 m/s
+    and on the ground again from 50 s: the rows below 1 m (RULE.ground_effect) of the ground
+    level are near the ground, the touch-down is where the ground takes the weight."""
+    time = np.arange(0.0, 60.0, 0.02)
+    h = np.clip(np.minimum(0.5 * (time - 5.0), 0.5 * (50.0 - time)), 0.0, 10.0)
+    x = np.zeros((len(time), 8))
+    x[:, 3], x[:, 7] = h, np.gradient(h, time)
+    f = np.full((len(time), M), MASS * G / M)
+    idle = (time < 5.0) | (time >= 50.0)
+    f[idle] = 0.1 * MASS * G / M
+    stretches = diagnosis.outside_hover_model(time, x, f, MASS, G, RULE)
+    first, last = stretches[0], stretches[-1]
+    assert first.start == 0 and time[first.stop] == pytest.approx(7.0, abs=0.05)  # h = 1 m
+    assert last.reason == diagnosis.NEAR_GROUND
+    assert time[last.start] == pytest.approx(48.0, abs=0.05)  # h = 1 m on the way down
+    assert 49.7 <= time[last.contact] <= 50.01
+    # a log that never sits on the ground has no ground level, so no band
+    air = ~idle & (h > 0.5)
+    assert diagnosis.outside_hover_model(time[air], x[air], f[air], MASS, G, RULE) == []
 
 
 def test_short_returns_inside_the_limits_do_not_end_a_loss_of_control():
@@ -66,7 +91,7 @@ def test_thrust_scale_of_the_first_hover():
     found = diagnosis.hover_thrust_scale(time, x, f, MASS, G, valid, RULE)
     assert found["scale"] == pytest.approx(0.9, rel=1e-9)
     assert found["window"][1] - found["window"][0] == pytest.approx(RULE.calibration, abs=0.05)
-    x[:, 3] = 0.5  # never 1 m above take-off: no hover to calibrate on
+    valid[:] = False  # nothing inside the hover model: no hover to calibrate on
     assert diagnosis.hover_thrust_scale(time, x, f, MASS, G, valid, RULE)["scale"] == 1.0
 
 

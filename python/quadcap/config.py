@@ -990,6 +990,7 @@ class EventRule:
     attitude_limit: float = 60.0  # deg, |phi| or |theta| beyond: control lost
     free_fall: float = 0.7  # g, vertical acceleration below -free_fall g: free fall
     ground_force: float = 0.3  # weights, upward force beyond the commanded thrust: on the ground
+    ground_effect: float = 1.0  # m above the ground level: rotors in ground effect
     regain: float = 2.0  # s inside every limit before the vehicle counts as under control
     window: float = 0.5  # s, averaging of the vertical acceleration and force
     calibration: float = 5.0  # s of the first hover that calibrate the thrust scale (0: off)
@@ -1140,6 +1141,15 @@ EVENTS = Table(
             "averaging of the vertical acceleration and force",
             "s",
             positive=True,
+        ),
+        Key(
+            "ground_effect",
+            "number",
+            1.0,
+            "height above the ground level (where the log sits on the ground) below which "
+            "the rotors are in ground effect and the thrust curve does not hold",
+            "m",
+            minimum=0.0,
         ),
         Key(
             "calibration",

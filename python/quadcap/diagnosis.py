@@ -19,16 +19,20 @@ from scipy.optimize import linprog
 
 from quadcap.config import EventRule
 
-GROUND, ATTITUDE, FREE_FALL = "on the ground", "attitude", "free fall"
+GROUND, NEAR_GROUND = "on the ground", "near the ground"
+ATTITUDE, FREE_FALL = "attitude", "free fall"
+ON_GROUND = (GROUND, NEAR_GROUND)
 
 
 @dataclass(frozen=True)
 class Stretch:
-    """Rows [start, stop) of the clock and why the hover model does not hold there."""
+    """Rows [start, stop) of the clock and why the hover model does not hold there; contact:
+    the first row at which the ground carries the vehicle, if it does inside the stretch."""
 
     start: int
     stop: int
     reason: str
+    contact: int | None = None
 
 
 def _moving_mean(values: np.ndarray, width: int) -> np.ndarray:
@@ -68,10 +72,13 @@ def outside_hover_model(
 ) -> list[Stretch]:
     """The stretches where the hover model does not hold, in time order: on the ground (the
     upward force exceeds the commanded thrust by `rule.ground_force` of the weight: the ground
-    carries the vehicle), attitude beyond `rule.attitude_limit` (tumbling), or free fall
-    (vertical acceleration below -`rule.free_fall` g). Stretches closer than `rule.regain` s
-    merge: the vehicle counts as back under control only after that long inside every limit.
-    A merged stretch keeps the reason it started with."""
+    carries the vehicle), attitude beyond `rule.attitude_limit` (tumbling), free fall
+    (vertical acceleration below -`rule.free_fall` g), or near the ground (below
+    `rule.ground_effect` m above the ground level, the median height of the lowest stretch on
+    the ground, where ground effect raises the thrust; no such test in a log that never sits on
+    the ground). Stretches closer than `rule.regain` s merge: the vehicle counts as back under
+    control only after that long inside every limit. A merged stretch keeps the reason it
+    started with and the first row on the ground."""
     if len(time) == 0:
         return []
     a, excess = vertical_force(time, x, f, mass, gravity, rule.window)
@@ -80,12 +87,20 @@ def outside_hover_model(
     reasons[excess > rule.ground_force] = GROUND  # tilted thrust looks like ground: last word
     reasons[a < -rule.free_fall * gravity] = FREE_FALL  # to the attitude
     reasons[(np.abs(x[:, 0]) > limit) | (np.abs(x[:, 1]) > limit)] = ATTITUDE
+    grounded = runs(reasons == GROUND)
+    if grounded:
+        level = min(float(np.median(x[a0:b0, 3])) for a0, b0 in grounded)
+        reasons[(reasons == "") & (x[:, 3] < level + rule.ground_effect)] = NEAR_GROUND
     stretches: list[Stretch] = []
     for a0, b0 in runs(reasons != ""):
+        on = np.flatnonzero(reasons[a0:b0] == GROUND)
+        contact = int(a0 + on[0]) if on.size else None
         if stretches and time[a0] - time[stretches[-1].stop - 1] < rule.regain:
-            stretches[-1] = Stretch(stretches[-1].start, b0, stretches[-1].reason)
+            last = stretches[-1]
+            contact = last.contact if last.contact is not None else contact
+            stretches[-1] = Stretch(last.start, b0, last.reason, contact)
         else:
-            stretches.append(Stretch(a0, b0, str(reasons[a0])))
+            stretches.append(Stretch(a0, b0, str(reasons[a0]), contact))
     return stretches
 
 
@@ -119,8 +134,8 @@ def hover_thrust_scale(
     rule: EventRule,
 ) -> dict[str, Any]:
     """The thrust scale of the log's own first healthy hover: the median over the first
-    `rule.calibration` s of near-hover rows (inside the hover model, 1 m or more above the
-    take-off height, |v_h| < 0.5 m/s, tilt below 10 deg) of m (a + g) / (cos phi cos theta
+    `rule.calibration` s of near-hover rows (inside the hover model, so out of ground effect,
+    |v_h| < 0.5 m/s, tilt below 10 deg) of m (a + g) / (cos phi cos theta
     sum f), the force the vehicle needed over the force the thrust curve gives. The first
     hover is taken because a later fault makes the autopilot command more thrust than the
     healthy rotors would need. {"scale": 1.0} and no window when the log has no such hover
@@ -130,10 +145,8 @@ def hover_thrust_scale(
     a, _ = vertical_force(time, x, f, mass, gravity, rule.window)
     tilt = np.radians(10.0)
     lift = np.cos(x[:, 0]) * np.cos(x[:, 1]) * f.sum(axis=1)
-    above = x[:, 3] > x[np.argmax(valid), 3] + 1.0  # out of ground effect: 1 m above take-off
     hover = (
         valid
-        & above
         & (np.abs(x[:, 7]) < 0.5)
         & (np.abs(x[:, 0]) < tilt)
         & (np.abs(x[:, 1]) < tilt)
@@ -252,7 +265,7 @@ def fault_events(
             if not open_:
                 ended, end = "recovered", float(time[b])
             elif b in stop_reason:
-                ended = "landed" if stop_reason[b] == GROUND else "control lost"
+                ended = "landed" if stop_reason[b] in ON_GROUND else "control lost"
                 end = float(time[b])
             else:
                 ended, end = "log ended", None
