@@ -106,11 +106,29 @@ def test_common_scale_follows_a_shared_drop_and_ignores_one_rotor():
     assert np.allclose(c[:200], 1.0)  # trailing: nothing before the drop
 
 
-def _events(k, k_std=None, valid=None, stretches=(), rate=100.0):
+def _events(k, k_std=None, valid=None, stretches=(), rate=100.0, centred=False):
     time = np.arange(len(k)) / rate
     k_std = np.full_like(k, 0.02) if k_std is None else k_std
     valid = np.ones(len(k), dtype=bool) if valid is None else valid
-    return time, diagnosis.fault_events(time, k, k_std, valid, list(stretches), RULE)
+    return time, diagnosis.fault_events(time, k, k_std, valid, list(stretches), RULE, centred)
+
+
+def test_a_smoothed_step_is_timed_at_its_centre():
+    """A loss of 0.6 from 10 s to 20 s as a smoother spreads it (a linear ramp 0.2 s either
+    side of each edge): the CUSUM change point, where the loss passes min_loss / 2 (0.15, a
+    quarter of the way down the ramp), leads the onset by 0.1 s; the centred rule times the
+    edges themselves."""
+    n = 3000
+    time = np.arange(n) / 100.0
+    edge = np.clip((time - 9.8) / 0.4, 0, 1) * np.clip((20.2 - time) / 0.4, 0, 1)
+    k = np.ones((n, M))
+    k[:, 0] = 1 - 0.6 * edge
+    (lead,) = _events(k)[1]
+    assert lead["onset"] == pytest.approx(9.9, abs=0.011)
+    (event,) = _events(k, centred=True)[1]
+    assert event["onset"] == pytest.approx(10.0, abs=0.011)
+    assert event["end"] == pytest.approx(20.0, abs=0.011)
+    assert event["health"] == pytest.approx(0.4)
 
 
 def test_cusum_events_onset_end_level_against_the_construction():

@@ -135,20 +135,7 @@ def test_smoothed_k_error_is_at_most_half_the_causal(synthetic):
 
 
 @needs_rflymad
-@pytest.mark.parametrize(
-    "estimate",
-    [
-        pytest.param(
-            "smoothed",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="6/7: TestCase_2's motor-1 onset is 0.102 s before the PWM jump "
-                "(tolerance 0.1 s); the others 0.09-0.10 s before it",
-            ),
-        ),
-        "causal",
-    ],
-)
+@pytest.mark.parametrize("estimate", ESTIMATES)
 def test_rflymad_motor_1_within_0p3_s_and_nothing_else(rflymad, estimate):
     """7/7: a motor-1 event within 0.3 s of the PWM jump, no healthy-rotor event, no event
     before the fault."""

@@ -230,6 +230,19 @@ def _cusum_events(
     return events
 
 
+def _half_loss_crossings(
+    loss: np.ndarray, a: int, b: int, open_: bool, half: float
+) -> tuple[int, int]:
+    """The first row of [a, b) with loss >= half, and for a recovery (not open_) the first row
+    at or after b with loss < half (fault_events, centred)."""
+    above = np.flatnonzero(loss[a:b] >= half)
+    onset = a + int(above[0]) if above.size else a
+    if open_:
+        return onset, b
+    below = np.flatnonzero(~(loss[b:] >= half))
+    return onset, b + int(below[0]) if below.size else b
+
+
 def fault_events(
     time: np.ndarray,
     k: np.ndarray,
@@ -237,6 +250,7 @@ def fault_events(
     valid: np.ndarray,
     stretches: list[Stretch],
     rule: EventRule,
+    centred: bool = False,
 ) -> list[dict[str, Any]]:
     """Fault events of each rotor (1-based) in onset order, from its health k and standard
     deviation k_std (NaN: no information) on the assessable rows (`valid`).
@@ -250,7 +264,13 @@ def fault_events(
     second, level the mean loss so far; the end is again the last row where it was zero. The
     health is the median k over the event, its interval that -+ z times the median sigma. An
     event ends "recovered" inside the data, "control lost" or "landed" where the hover model
-    stops holding while it is active, "log ended" at the end of the data."""
+    stops holding while it is active, "log ended" at the end of the data.
+
+    `centred`: k is a smoothed estimate, which sees a step from both sides and so spreads it
+    over a kernel centred on the step, where a causal one starts to respond at the step. The
+    CUSUM change point is where the response starts, so for a smoothed k it leads the step by
+    half the kernel; the onset and the end of a recovery are then the rows where the loss
+    crosses half the event's loss (the median), the centre of the spread step."""
     m = k.shape[1]
     scale = healthy_scatter(k, valid)
     sigma = np.sqrt(np.nan_to_num(k_std, nan=np.inf) ** 2 + scale**2)
@@ -262,6 +282,8 @@ def fault_events(
         for a, b, open_ in _cusum_events(time, loss, sigma[:, rotor], ok, rule):
             level = float(np.median(k[a:b, rotor]))
             half = rule.z * float(np.median(sigma[a:b, rotor]))
+            if centred:
+                a, b = _half_loss_crossings(loss, a, b, open_, 0.5 * (1.0 - level))
             if not open_:
                 ended, end = "recovered", float(time[b])
             elif b in stop_reason:

@@ -268,7 +268,7 @@ def summarise(
         "touchdown": None
         if landed is None or landed.contact is None
         else float(time[landed.contact]),
-        "events": diagnosis.fault_events(time, k, k_std, valid, stretches, rule),
+        "events": diagnosis.fault_events(time, k, k_std, valid, stretches, rule, smoothed),
         "capability_min": float(p[i_min]) if np.isfinite(p).any() else None,
         "capability_min_time": float(time[i_min]),
         "rho_hat_exact_min": float(np.nanmin(rho)) if np.isfinite(rho).any() else None,
