@@ -107,3 +107,64 @@ def test_fit_plot_is_a_png_of_its_dpi(tmp_path):
     plotting.plot_fit(result, str(out), "title", "ACAI", units="N, N m", dpi=50)
     assert png_size(out) == expected(plotting.FIT_FIGSIZE, 50)
     assert [p.name for p in tmp_path.iterdir()] == ["fit.png"]  # no temporary file left
+
+
+def _drawn(monkeypatch) -> list:
+    """The figures `plotting` saves, kept open for inspection (their files still written)."""
+    figures = []
+    save = plotting.save_figure
+
+    def keep(fig, path, dpi):
+        figures.append(fig)
+        save(fig, path, dpi)
+
+    monkeypatch.setattr(plotting, "save_figure", keep)
+    monkeypatch.setattr("matplotlib.pyplot.close", lambda fig=None: None)
+    return figures
+
+
+def test_fit_plot_tells_the_fits_apart(tmp_path, monkeypatch):
+    """Each tau fit its own colour and line style; the exact margins drawn above the
+    surrogate's crosses."""
+    from matplotlib.colors import to_hex
+
+    figures = _drawn(monkeypatch)
+
+    def margin(k):
+        return k.min(axis=1) - 0.3
+
+    result = fitting.fit_rho(margin, 4, samples=20, seed=3, grid_levels=3)
+    plotting.plot_fit(result, str(tmp_path / "fit.png"), "title", "ACAI", dpi=30)
+    ax = figures[0].axes[0]
+    fits = [ln for ln in ax.get_lines() if ln.get_label().split(" ")[0] in fitting.PAPER_FAMILIES]
+    assert len(fits) == sum(result.fits[n].converged for n in fitting.PAPER_FAMILIES) >= 2
+    styles = {(to_hex(ln.get_color()), ln.get_linestyle()) for ln in fits}
+    assert len({c for c, _ in styles}) == len(fits) and len({s for _, s in styles}) == len(fits)
+    exact, crosses = (
+        next(c for c in ax.collections if c.get_label() == label)
+        for label in (
+            "exact",
+            next(c.get_label() for c in ax.collections if "on k" in c.get_label()),
+        )
+    )
+    assert exact.get_zorder() > crosses.get_zorder()
+
+
+def test_simulation_legend_colours_match_the_traces(results, tmp_path, monkeypatch):
+    """Figure 4's rotor legend: each entry's lines in the colour of that rotor's traces."""
+    from matplotlib.colors import to_hex
+
+    figures = _drawn(monkeypatch)
+    plot_results(results["paper"], tmp_path / "run.png", dpi=30, separate=True)
+    ax_k = figures[1].axes[0]
+    m = 4  # the paper quadrotor: truth then estimate of each rotor, before the event lines
+    traces = [to_hex(ln.get_color()) for ln in ax_k.get_lines()[: 2 * m]]
+    legend = ax_k.get_legend()
+    entries = [
+        (t.get_text(), h)
+        for t, h in zip(legend.get_texts(), legend.legend_handles, strict=True)
+        if t.get_text().startswith("rotor ")
+    ]
+    assert [text for text, _ in entries] == [f"rotor {i + 1}" for i in range(m)]
+    for i, (_, handle) in enumerate(entries):
+        assert to_hex(handle.get_color()) == traces[2 * i] == traces[2 * i + 1]

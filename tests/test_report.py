@@ -265,6 +265,27 @@ def test_bad_input_is_one_line_and_writes_nothing(runs, tmp_path, monkeypatch, a
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "notes.txt"]
 
 
+def test_replay_png_has_altitude_and_attitude_and_labels_clear_of_traces(runs, monkeypatch):
+    """`quadcap plot` of a replay file: the altitude, climb-rate, attitude and yaw panels, and
+    the events named in the legend, not written over the traces."""
+    from quadcap import plotting
+
+    figures = []
+    monkeypatch.setattr(plotting, "save_figure", lambda fig, path, dpi: figures.append(fig))
+    monkeypatch.setattr("matplotlib.pyplot.close", lambda fig=None: None)
+    plotting.plot_replay(runs["step"], "unused.png", dpi=30)
+    axes = figures[0].axes
+    labels = [ax.get_ylabel() for ax in axes]
+    for wanted in ("altitude $h$ (m)", "climb rate $v_h$ (m/s)", "attitude (deg)", "(deg)"):
+        assert any(wanted in label for label in labels), (wanted, labels)
+    assert all(not ax.texts for ax in axes)  # no annotation among the traces
+    events = _summary(runs["step"])["events"]
+    legend = [t.get_text() for t in axes[0].get_legend().get_texts()]
+    assert [f"rotor {e['rotor']} at {e['onset']:.1f} s: {e['health']:.2f}" for e in events] == [
+        t for t in legend if " at " in t
+    ]
+
+
 # ---------------------------------------------------------------- export
 
 

@@ -194,6 +194,7 @@ def _draw_states(fig: Any, run: _Run) -> None:
 def _draw_assessment(fig: Any, run: _Run) -> None:
     """Paper figure 4: rotor health k and k_hat, the margin rho and its estimates, capability P."""
     import matplotlib.pyplot as plt
+    from matplotlib.legend_handler import HandlerTuple
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -210,17 +211,27 @@ def _draw_assessment(fig: Any, run: _Run) -> None:
     two_scales = _error_scale(ax_dk, run.k_hat - run.k, run)
     ax_k.set_ylabel("rotor health $k$\n(1 = healthy)")
     ax_k.set_ylim(-0.05, 1.1)
-    rotors = [
-        Line2D([], [], color=colors[i % len(colors)], label=f"rotor {i + 1}")
+    # One entry per rotor in its colour, its truth (wide) and estimate (thin) side by side:
+    # the legend's lines look like the traces.
+    rotors: list[Any] = [
+        (
+            Line2D([], [], **(_TRUTH | {"color": colors[i % len(colors)]})),
+            Line2D([], [], **(_ESTIMATE | {"color": colors[i % len(colors)], "linewidth": 0.9})),
+        )
         for i in range(run.k.shape[1])
     ]
-    styles: list[Any] = [
-        Line2D([], [], label="$k$ truth", **(_TRUTH | {"color": "0.3"})),
-        Line2D([], [], label=r"$\hat k$ EKF", **(_ESTIMATE | {"color": "0.3"})),
-    ]
+    labels = [f"rotor {i + 1}" for i in range(run.k.shape[1])]
     if two_scales:
-        styles.append(Patch(label=_LINEAR_LABEL.replace(" (", "\n("), **_LINEAR_BAND))
-    ax_k.legend(handles=rotors + styles, **outside)
+        rotors.append(Patch(**_LINEAR_BAND))
+        labels.append(_LINEAR_LABEL.replace(" (", "\n("))
+    ax_k.legend(
+        rotors,
+        labels,
+        handler_map={tuple: HandlerTuple(ndivide=None, pad=0.6)},
+        title="wide: $k$ truth\nthin: $\\hat k$ EKF",
+        title_fontsize=8,
+        **outside,
+    )
     ax_dk.axhline(0.0, color="0.5", linewidth=0.6)
     ax_dk.set_ylabel(r"$\hat k - k$" + "\n(1)", fontsize=8)
     ax_dk.tick_params(axis="y", labelsize=7)
@@ -328,13 +339,14 @@ def results_kind(results: str | Path) -> str:
         return hdf5.text_attr(f, hdf5.KIND)
 
 
-REPLAY_FIGSIZE = (11.0, 10.0)  # inches
+REPLAY_FIGSIZE = (11.0, 14.0)  # inches
 
 
 def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Path:
-    """One image of a replay file: k_hat per rotor with its fault events shaded, rho_hat (exact
-    and fitted) with the intervals of infeasible hover, the capability P, and the logged motor
-    commands. Returns the path written."""
+    """One image of a replay file: k_hat per rotor with its fault events shaded (and listed in
+    the legend, clear of the traces), rho_hat (exact and fitted) with the intervals of
+    infeasible hover, the capability P, the logged motor commands, the altitude and climb
+    rate, roll and pitch, and yaw (logged). Returns the path written."""
     _check_dpi(dpi)
     r = replay_format.read(results, envelope=ENVELOPE)
     a, t, summary = r.arrays, r.time, r.summary
@@ -343,11 +355,12 @@ def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Pa
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
     fig = plt.figure(figsize=REPLAY_FIGSIZE, layout="constrained")
     try:
-        ax_k, ax_rho, ax_p, ax_cmd = fig.subplots(
-            4, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2, 1.6, 2]}
+        ax_k, ax_rho, ax_p, ax_cmd, ax_h, ax_att, ax_yaw = fig.subplots(
+            7, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2, 1.6, 2, 2, 2, 1.6]}
         )
         colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
         outside = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 8}
@@ -357,19 +370,22 @@ def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Pa
             c = colors[i % len(colors)]
             ax_k.plot(t, k_hat[:, i], color=c, linewidth=0.8, label=f"rotor {i + 1}")
             ax_cmd.plot(t, logged[:, i], color=c, linewidth=0.6)
-        for e in summary.get("events", []):
+        handles, labels = ax_k.get_legend_handles_labels()
+        events = summary.get("events", [])
+        for e in events:
             c = colors[(e["rotor"] - 1) % len(colors)]
             end = e["end"] if e["end"] is not None else float(t[-1])
             ax_k.axvspan(e["onset"], end, color=c, alpha=0.15, linewidth=0)
-            ax_k.annotate(
-                f"{e['rotor']}: {e['health']:.2f}",
-                (e["onset"], 0.02 + 0.08 * ((e["rotor"] - 1) % 4)),
-                color=c,
-                fontsize=7,
-            )
+        for e in events[:EVENTS_LISTED]:  # in the legend, not on the traces
+            c = colors[(e["rotor"] - 1) % len(colors)]
+            handles.append(Patch(color=c, alpha=0.3, linewidth=0))
+            labels.append(f"rotor {e['rotor']} at {e['onset']:.1f} s: {e['health']:.2f}")
+        if len(events) > EVENTS_LISTED:
+            handles.append(Patch(color="none"))
+            labels.append(f"+ {len(events) - EVENTS_LISTED} more events")
         ax_k.set_ylabel(r"rotor health $\hat k$" + "\n(1 = healthy)")
         ax_k.set_ylim(-0.05, 1.1)
-        ax_k.legend(title="shaded: fault events", title_fontsize=8, **outside)
+        ax_k.legend(handles, labels, title="shaded: fault events", title_fontsize=8, **outside)
 
         ax_rho.plot(
             t,
@@ -400,8 +416,30 @@ def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Pa
         ax_p.set_ylim(-0.05, 1.05)
         units = r.units.get(replay_format.COMMAND_LOGGED, "N")
         ax_cmd.set_ylabel(f"motor commands\n{units}")
-        ax_cmd.set_xlabel("t (s of the log clock)")
-        for ax in (ax_k, ax_rho, ax_p, ax_cmd):
+
+        x = a[replay_format.MEASURED_X]
+        deg = 180.0 / np.pi
+        ax_h.plot(t, x[:, 3], color="tab:blue", linewidth=0.9, label="altitude $h$ (m)")
+        ax_h.set_ylabel("altitude $h$ (m)")
+        ax_v = ax_h.twinx()
+        ax_v.plot(t, x[:, 7], color="tab:orange", linewidth=0.7, label="climb rate $v_h$ (m/s)")
+        ax_v.set_ylabel("climb rate $v_h$ (m/s)", color="tab:orange", fontsize=9)
+        ax_v.tick_params(axis="y", labelcolor="tab:orange", labelsize=8)
+        ax_h.legend(
+            [*ax_h.get_lines(), *ax_v.get_lines()],
+            ["altitude $h$ (m)", "climb rate $v_h$ (m/s)"],
+            bbox_to_anchor=(1.08, 1.0),
+            loc="upper left",
+            fontsize=8,
+        )
+        for col, name, c in ((0, r"roll $\phi$", "tab:blue"), (1, r"pitch $\theta$", "tab:orange")):
+            ax_att.plot(t, x[:, col] * deg, color=c, linewidth=0.8, label=name)
+        ax_att.set_ylabel("attitude (deg)")
+        ax_att.legend(**outside)
+        ax_yaw.plot(t, x[:, 2] * deg, color="tab:purple", linewidth=0.8, label=r"yaw $\psi$")
+        ax_yaw.set_ylabel("yaw $\\psi$ (deg)")
+        ax_yaw.set_xlabel("t (s of the log clock)")
+        for ax in (ax_k, ax_rho, ax_p, ax_cmd, ax_h, ax_att, ax_yaw):
             ax.grid(alpha=0.3)
             ax.set_xlim(float(t[0]), float(t[-1]))
         log = Path(str(r.attrs.get(replay_format.IDENTITY_PREFIX + "file", ""))).name
@@ -412,7 +450,16 @@ def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Pa
     return Path(output)
 
 
+EVENTS_LISTED = 8  # fault events named in the replay figure's legend
+
+
 FIT_FIGSIZE = (9.0, 4.5)  # inches: an image of (9 dpi) x (4.5 dpi) pixels
+# The paper's three tau fits, told apart by colour, line style and width where they coincide.
+_FIT_STYLES: tuple[dict[str, Any], ...] = (
+    {"color": "tab:blue", "linestyle": "-", "linewidth": 2.6, "alpha": 0.7},
+    {"color": "tab:orange", "linestyle": "--", "linewidth": 1.6},
+    {"color": "tab:purple", "linestyle": ":", "linewidth": 1.8},
+)
 
 
 def plot_fit(
@@ -427,19 +474,24 @@ def plot_fit(
 
     fig, ax = plt.subplots(figsize=FIT_FIGSIZE, layout="constrained")
     try:
-        ax.scatter(result.tau, result.rho, s=10, color="0.3", label="exact")
         t = np.linspace(float(result.tau.min()), float(result.tau.max()), 300)
-        for name in PAPER_FAMILIES:
+        for name, style in zip(PAPER_FAMILIES, _FIT_STYLES, strict=False):
             fit = result.fits[name]
             if fit.converged:
-                ax.plot(t, predict(fit, t), label=f"{name} ($R^2$ {fit.r2:.3f})")
+                ax.plot(t, predict(fit, t), label=f"{name} ($R^2$ {fit.r2:.3f})", **style)
         fit = result.fits[SURROGATE]
         ax.scatter(
             result.tau,
             predict(fit, result.tau, result.k),
-            s=8,
+            s=14,
             marker="x",
+            linewidths=0.8,
+            color="tab:green",
+            zorder=2,
             label=f"{SURROGATE} on k ($R^2$ {fit.r2:.3f})",
+        )
+        ax.scatter(  # last and on top: the crosses do not hide the exact margins
+            result.tau, result.rho, s=9, color="black", zorder=3, label="exact"
         )
         ax.set_xlabel(r"$\tau = \prod_i k_i$ (dimensionless)")
         ax.set_ylabel(f"{ylabel}\n({units})" if units else ylabel)

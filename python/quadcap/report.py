@@ -23,13 +23,16 @@ from __future__ import annotations
 import html
 import json
 import math
-from collections.abc import Sequence
+import os
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from quadcap import interrupt
 from quadcap.airframe import STATE_UNITS, STATES
 from quadcap.formats import epsilon as epsilon_format
 from quadcap.formats import fit as fit_format
@@ -107,16 +110,18 @@ def write_report(
     files: Sequence[Path],
     output: Path,
     failed: Sequence[tuple[str, str]] = (),
+    workers: int | None = None,
 ) -> list[Path]:
     """One page per results file and, for several (or with `failed` logs: (log, error) rows
-    of a replay), the fleet page at `output`; all written together. Returns the paths."""
+    of a replay), the fleet page at `output`; all written together. Several pages are built on
+    `workers` processes (default: every core). Returns the paths written."""
     pages = page_paths(files, output) if len(files) > 1 or not failed else []
     if failed and len(files) == 1:
         pages = [output.with_name(f"{files[0].stem}.html")]
     written: list[Path] = []
     with hdf5.together():
-        for f, page in zip(files, pages, strict=True):
-            _write(page, page_html(f))
+        for page, text in zip(pages, _pages_html(files, workers), strict=True):
+            _write(page, text)
             written.append(page)
         if len(files) > 1 or failed:
             rows = [fleet_row(f, page.name) for f, page in zip(files, pages, strict=True)]
@@ -124,6 +129,20 @@ def write_report(
             _write(output, fleet_html(rows))
             written.insert(0, output)
     return written
+
+
+def _pages_html(files: Sequence[Path], workers: int | None) -> Iterator[str]:
+    """The page of each file, in order: in this process for one, else on a process pool (Bokeh
+    spends about 0.5 s building a page's models, in Python)."""
+    count = min(len(files), workers or os.cpu_count() or 1)
+    if count <= 1:
+        yield from (page_html(f) for f in files)
+        return
+    pool = ProcessPoolExecutor(count, initializer=interrupt.worker)
+    try:
+        yield from pool.map(page_html, files)
+    finally:  # interrupted or failed: the pages not yet built are not waited for
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _write(path: Path, text: str) -> None:
