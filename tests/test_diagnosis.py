@@ -185,3 +185,16 @@ def test_detection_time_of_a_total_loss_is_the_evidence_over_its_drift():
     assert s == pytest.approx(0.05, rel=0.15)
     assert RULE.evidence * s / (1 - RULE.min_loss / 2) < 0.3  # within the 0.3 s of data
     assert [e["rotor"] for e in events] == [1]
+
+
+def test_measurement_noise_matches_the_innovations_covariance():
+    """Innovations drawn with variance P_prior + R_true, and a filter that expected
+    P_prior + r: covariance matching recovers R_true, whatever r was."""
+    rng = np.random.default_rng(5)
+    n = 20000
+    prior = np.tile([1e-4, 4e-4], (n, 1)) * (1 + rng.uniform(0, 1, (n, 2)))
+    r_true, r = np.array([2e-4, 1e-3]), np.array([1e-2, 1e-5])
+    nu = rng.standard_normal((n, 2)) * np.sqrt(prior + r_true)
+    valid = np.ones(n, dtype=bool)
+    found = diagnosis.measurement_noise(nu, prior + r, r, valid)
+    assert found == pytest.approx(r_true, rel=0.05)

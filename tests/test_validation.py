@@ -9,9 +9,10 @@ goes."""
 from __future__ import annotations
 
 import log_metrics as lm
+import numpy as np
 import pytest
 import realistic_log as rl
-from quadcap import load_config, replay
+from quadcap import load_config, parse_config, replay
 from quadcap.schema import packaged_config
 
 ESTIMATES = ("smoothed", "causal")
@@ -142,3 +143,28 @@ def test_rflymad_motor_1_within_0p3_s_and_nothing_else(rflymad, estimate):
     missed = {name: rows[estimate] for name, rows in rflymad.items()}
     missed = {n: r for n, r in missed.items() if not lm.rflymad_goal(r)}
     assert not missed, {n: (r["detections"], r["events"]) for n, r in missed.items()}
+
+
+# ---------------------------------------------------------------- noise from the log
+
+
+def test_measurement_noise_from_the_log_diagnoses_as_the_hand_tuned_one(tmp_path):
+    """A config without estimator.R: the replay takes R from the log's innovations (covariance
+    matching). On a synthetic step fault the events and the k error are those of the packaged
+    hand-tuned R, and the attitude and height noise found are the real log's that the synthetic
+    one imitates (test_real_log_measures_as_documented: 0.0026, 0.0021 rad, 0.0054 m)."""
+    case = next(c for c in rl.CASES if c.name == "step-0.5-r3")
+    log = rl.write_case(case, tmp_path)
+    data = rl.px4_quadx_data()
+    tuned = replay.replay(log.ulg, parse_config(data))
+    del data["estimator"]["R"]
+    found = replay.replay(log.ulg, parse_config(data))
+    noise = found.summary["measurement_noise"]
+    assert noise["source"] == "log" and tuned.summary["measurement_noise"]["source"] == "config"
+    sd = np.sqrt(noise["R"])
+    assert sd[[0, 1, 3]] == pytest.approx([0.0026, 0.0021, 0.0054], rel=0.3)
+    rows = [lm.score("x", run, log.truth(), log.true_k(run.time)) for run in (tuned, found)]
+    assert [(e["rotor"], e["ended"]) for e in rows[1]["events"]] == [
+        (e["rotor"], e["ended"]) for e in rows[0]["events"]
+    ]
+    assert rows[1]["k_rms"] == pytest.approx(rows[0]["k_rms"], rel=0.1)

@@ -469,6 +469,9 @@ class TruthNoise:
     measurement_variance: np.ndarray  # 8, per sample, state units squared
 
 
+DEFAULT_R = 0.001  # state unit^2, the simulated truth's measurement variance
+
+
 @dataclass(frozen=True)
 class Estimator:
     tuning: str  # "spectral" (Q, R_d densities: per step value * dt) or "per_step"
@@ -478,6 +481,7 @@ class Estimator:
     p0: np.ndarray  # 12
     guard: float  # fraction of f_max below which k_hat_i holds
     tie_break: float  # N
+    r_from_log: bool = False  # R not given: a replay estimates it from the log (r the start)
 
     def per_step(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(Q, R_d) as per-step variances."""
@@ -565,7 +569,7 @@ ESTIMATOR = Table(
         Key(
             "R",
             "vector",
-            0.001,
+            Derived(f"{DEFAULT_R} (a replay: from the log's innovations, docs/method.md §9.8)"),
             "measurement noise of the 8 states",
             "state unit^2",
             positive=True,
@@ -599,8 +603,11 @@ def parse_truth_noise(data: Any) -> TruthNoise:
 def parse_estimator(data: Any, airframe: Airframe) -> Estimator:
     v = ESTIMATOR.read(data, "estimator")
     r_d = v["R_d"] if v["R_d"] is not None else default_fault_density(airframe)
+    r = v["R"] if v["R"] is not None else np.full(8, DEFAULT_R)
     h = v["rotor_health"]
-    return Estimator(v["tuning"], v["Q"], r_d, v["R"], v["P0"], h["guard"], h["tie_break"])
+    return Estimator(
+        v["tuning"], v["Q"], r_d, r, v["P0"], h["guard"], h["tie_break"], v["R"] is None
+    )
 
 
 # ---------------------------------------------------------------- faults

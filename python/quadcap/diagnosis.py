@@ -305,6 +305,20 @@ def fault_events(
     return sorted(events, key=lambda e: (e["onset"], e["rotor"]))
 
 
+def measurement_noise(
+    innovation: np.ndarray, innovation_variance: np.ndarray, r: np.ndarray, valid: np.ndarray
+) -> np.ndarray:
+    """The measurement variance per state that the innovations of a filter run with variance r
+    imply (covariance matching, docs/method.md §9.8): E[nu^2] = P_prior + R, so R is the mean
+    of nu^2 - (S - r) over the assessable rows, S = P_prior + r the variance the filter
+    expected. Floored at 1 % of the mean nu^2 (a filter whose prior alone exceeds the
+    innovations would otherwise get a negative variance)."""
+    rows = valid & np.all(np.isfinite(innovation), axis=1)
+    nu2 = innovation[rows] ** 2
+    prior = innovation_variance[rows] - r
+    return np.maximum(np.mean(nu2 - prior, axis=0), 0.01 * np.mean(nu2, axis=0))
+
+
 def sparsest_explanations(
     a: np.ndarray, d: np.ndarray, spread: np.ndarray, max_size: int = 4
 ) -> list[tuple[int, ...]]:

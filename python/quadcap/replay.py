@@ -191,6 +191,7 @@ def assess(p: Plan, flight: FlightLog, causal: bool = False) -> ReplayRun:
         flight.time, flight.x, flight.f, af.mass, af.gravity, valid, rule
     )
     f = flight.f * calibration["scale"]
+    p, noise = _measurement_noise(p, flight, f, valid)
     first, _ = _assess_stretches(p, flight, f, valid, smooth=False)
     if first:
         window = int(round(COMMON_WINDOW / flight.dt))
@@ -205,7 +206,36 @@ def assess(p: Plan, flight: FlightLog, causal: bool = False) -> ReplayRun:
     arrays = {replay_format.MEASURED_X: flight.x, **arrays, replay_format.COMMAND_F: f}
     run = ReplayRun(p, flight, arrays, {})
     run.summary = summarise(run, valid, stretches, calibration, causal, failure)
+    run.summary["measurement_noise"] = noise
     return run
+
+
+NOISE_PASSES = 3  # causal passes of covariance matching when R comes from the log
+
+
+def _measurement_noise(
+    p: Plan, flight: FlightLog, f: np.ndarray, valid: np.ndarray
+) -> tuple[Plan, dict[str, Any]]:
+    """The plan with the estimator's R from the log when the config gives none: NOISE_PASSES
+    causal passes, each taking R from the innovations of the last (diagnosis.measurement_noise,
+    starting from the default); and what the summary says of it."""
+    est = p.config.estimator
+    if not est.r_from_log:
+        return p, {"source": "config", "R": est.r.tolist()}
+    r = est.r
+    for _ in range(NOISE_PASSES):
+        trial = replace(p, config=replace(p.config, estimator=replace(est, r=r)))
+        arrays, _ = _assess_stretches(trial, flight, f, valid.copy(), smooth=False)
+        if not arrays:
+            break
+        r = diagnosis.measurement_noise(
+            arrays[replay_format.ESTIMATE_INNOVATION],
+            arrays[replay_format.ESTIMATE_INNOVATION_VARIANCE],
+            r,
+            valid,
+        )
+    done = replace(p, config=replace(p.config, estimator=replace(est, r=r)))
+    return done, {"source": "log", "R": [float(v) for v in r]}
 
 
 def replay(
@@ -298,6 +328,10 @@ def format_summary(summary: dict[str, Any]) -> str:
         + (f" {scale['window'][0]:.1f}-{scale['window'][1]:.1f} s)" if "window" in scale else ")"),
         f"  P against               {summary['reference']}",
     ]
+    noise = summary.get("measurement_noise", {})
+    if noise.get("source") == "log":
+        sd = ", ".join(f"{v:.2g}" for v in np.sqrt(noise["R"]))
+        lines.append(f"  measurement noise (sd)  from the log: {sd}")
     if not summary["events"]:
         lines.append("  no fault events")
     for e in summary["events"]:
