@@ -493,7 +493,7 @@ def _replay_page(path: Path) -> str:
                     source=src,
                     fill_color=c,
                     fill_alpha=0.08,
-                    legend_label=f"rotor {i + 1} ±{SIGMAS:g}σ",
+                    legend_label=label,  # one entry, and one click, for the line and its band
                 )
                 lines.append(
                     ph.line("t", "k", source=src, color=c, line_width=1.6, legend_label=label)
@@ -509,6 +509,8 @@ def _replay_page(path: Path) -> str:
                     alpha=0.8,
                     legend_label=f"{name} (dashed)",
                 )
+        if not main:  # drawn last in the legend entry, over the rotors' colours: a neutral key
+            ph.line([], [], color=GREY, line_dash="dashed", legend_label=f"{name} (dashed)")
     for e in s.get("events", []):
         c = PALETTE[(e["rotor"] - 1) % len(PALETTE)]
         end = e["end"] if e["end"] is not None else r.time[-1]
@@ -530,7 +532,7 @@ def _replay_page(path: Path) -> str:
     _hover(pp, axes, [lp], [("P", "@P{0.000}")])
     pp.title.text = "capability P (red bands: hover infeasible)"
     unit = r.units.get(replay_format.RHO_EXACT, "")
-    pr = _panel(axes, f"ρ̂ ({unit})")
+    pr = _panel(axes, f"ρ̂ ({unit.split(' (')[0]})")
     _shade(pr, infeasible, PALETTE[3], 0.25)
     pr.add_layout(Span(location=0, dimension="width", line_color=GREY, line_width=1))
     src = _source(t, rho=a[key_rho])
@@ -547,7 +549,7 @@ def _replay_page(path: Path) -> str:
         legend_label=f"ρ̂ fit ({fam})",
     )
     _hover(pr, axes, [lr], [("ρ̂ exact", "@rho{0.0000}")])
-    pr.title.text = "recovery margin ρ̂ (below 0: hover infeasible)"
+    pr.title.text = f"recovery margin ρ̂, {unit} (below 0: hover infeasible)"
 
     # motor commands and saturation
     logged = a.get(replay_format.COMMAND_LOGGED, a[replay_format.COMMAND_F])

@@ -8,4 +8,5 @@
 | epsilon       | `epsilon`       | `quadcap epsilon`           |
 | fit           | `fit`           | `quadcap fit-rho`           |
 | replay        | `replay`        | `quadcap replay`            |
+| CSV series    | `series_csv`    | `quadcap export`            |
 """
