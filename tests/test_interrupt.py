@@ -148,8 +148,9 @@ def test_outputs_written_together_appear_together_or_not_at_all(tmp_path):
 
 def test_replay_of_many_logs_stops_and_leaves_nothing(tmp_path):
     """24 logs on two worker processes: SIGTERM to the command alone, or SIGINT to its whole
-    process group (Ctrl-C), midway. The logs not started never start, and neither the files of
-    the logs already done nor the events table are left (the command commits them together)."""
+    process group (Ctrl-C), once the first log is done. The logs not started never start, and
+    neither the files of the logs already done nor the events table are left (the command
+    commits them together)."""
     import os
     import shutil
 
@@ -181,7 +182,12 @@ def test_replay_of_many_logs_stops_and_leaves_nothing(tmp_path):
         out.mkdir()
         pipes = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True}
         proc = subprocess.Popen(args, cwd=tmp_path, start_new_session=True, **pipes)
-        time.sleep(0.6 * whole)
+        # Midway by progress, not by a fixed time (a loaded machine may be done by then): the
+        # first log's results are staged, 22 or more are still to come.
+        deadline = time.monotonic() + 20 * whole
+        while not any(p.name.endswith(".staged") for p in out.iterdir()):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.01)
         sent = time.perf_counter()
         if group:
             os.killpg(proc.pid, sig)

@@ -10,9 +10,14 @@ module stays well under a minute; each test then checks its own case's outcome.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import copy
 import http.server
+import json
 import os
+import resource
+import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -180,6 +185,25 @@ def cases() -> list[Case]:
     add(config_case("oversized", "# " + "x" * (2 << 20) + "\n", "c.yaml", "acai"))
     add(config_case("unhashable-key", "airframe:\n  ? [a, b]\n  : 1\n", "c.yaml", "acai"))
     add(config_case("unknown-section", paper_yaml(extra={"a": 1}), "extra"))
+    # ---- YAML duplicate keys (PyYAML keeps the last) and keys no message should quote whole
+    add(
+        config_case(
+            "duplicate-section",
+            "sim: {duration: 0.3}\nairframe: {preset: paper}\nsim: {seed: 3}\n",
+            "key sim given twice",
+        )
+    )
+    add(config_case("duplicate-key", "airframe: {preset: paper, preset: octo}\n", "preset", "acai"))
+    add(config_case("key-newline", 'airframe: {preset: paper}\n"a\\nb": 1\n', "'a\\nb'", "acai"))
+    add(
+        config_case(
+            "key-200k",
+            "airframe:\n  preset: paper\n  ? " + "k" * 200_000 + "\n  : 1\n",
+            "airframe.'kkk",
+            "acai",
+        )
+    )
+    add(Case("out-name-300", ("simulate", "-o", "x" * 300 + ".h5"), "-o/--output"))
     add(config_case("no-airframe", "sim: {dt: 0.001}\n", "airframe", "acai"))
     add(Case("config-missing", ("acai", "nope.yaml"), "nope.yaml"))
     add(Case("config-directory", ("acai", "d.yaml"), "d.yaml", setup=make_dirs("d.yaml")))
@@ -640,7 +664,7 @@ def run_case(case: Case, folder: Path, servers: dict[str, str]) -> Outcome:
         case.setup(folder)
     before = tree(folder)
     args = [servers.get(a, a) for a in case.args]
-    env = {**os.environ, "PYTHONWARNINGS": "ignore", "COLUMNS": "200"}
+    env = {**os.environ, "COLUMNS": "200"}  # warnings visible: one on stderr fails the case
     start = time.perf_counter()
     try:
         proc = subprocess.run(
@@ -665,7 +689,9 @@ def outcomes(request, servers, tmp_path_factory) -> dict[str, Future[Outcome]]:
     selected = {
         item.callspec.params["case"].id
         for item in request.session.items
-        if item.module is request.module and hasattr(item, "callspec")
+        if item.module is request.module
+        and hasattr(item, "callspec")
+        and "case" in item.callspec.params
     }
     root = tmp_path_factory.mktemp("robustness")
     pool = ThreadPoolExecutor(max_workers=2)
@@ -790,3 +816,405 @@ def test_size_messages_name_the_option_and_the_right_override():
     with pytest.raises(ConfigError) as err:
         recovery.recovery_table(airframe_preset("hexa-pnpnpn"), 0.8, 20, name="assessment.N")
     assert "allow" not in str(err.value)  # a config key has no override
+
+
+# ---------------------------------------------------------------- hostile environments (issue 18)
+# Real limits (resource.setrlimit in the child), real concurrent processes and real signals;
+# every wait is on a sign of progress (a file appearing, a process ending), never a fixed sleep.
+
+QUADCAP = [sys.executable, "-m", "quadcap"]
+LIMIT_BOUND = 120.0  # s for a run under a limit on a loaded machine (idle: a few seconds)
+
+
+def limited(**limits: int) -> Callable[[], None]:
+    """A preexec_fn that sets resource limits (RLIMIT_<name>: soft = hard) in the child."""
+
+    def apply() -> None:
+        for name, value in limits.items():
+            resource.setrlimit(getattr(resource, f"RLIMIT_{name.upper()}"), (value, value))
+
+    return apply
+
+
+def quadcap(args: list[str], folder: Path, **kw: Any) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [*QUADCAP, *args],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        stdin=subprocess.DEVNULL,
+        timeout=LIMIT_BOUND,
+        env={**os.environ, "COLUMNS": "200"},
+        **kw,
+    )
+
+
+def one_line(proc: subprocess.CompletedProcess, code: int, expect: str) -> str:
+    """The run ended with `code` (not a signal) and one error line containing `expect`."""
+    lines = proc.stderr.splitlines()
+    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr, proc.stderr
+    assert proc.returncode == code, (proc.returncode, proc.stderr[-2000:])
+    assert len(lines) == 1 and lines[0].startswith("quadcap: error: "), proc.stderr[-2000:]
+    assert expect in lines[0] and len(lines[0]) <= MAX_LINE, lines[0]
+    return lines[0]
+
+
+def wait_for(condition: Callable[[], bool], what: str, bound: float = LIMIT_BOUND) -> None:
+    deadline = time.monotonic() + bound
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.02)
+
+
+def temporaries(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+
+
+@pytest.fixture(scope="module")
+def flight_log(tmp_path_factory) -> tuple[Path, Path]:
+    """(a synthetic .ulg log, its ulog2csv folder) and the replay config beside them."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from quadcap.config import parse_config
+    from quadcap.scenario import simulate
+    from quadcap.schema import read_yaml
+    from synthetic_log import LogPlan, write_log
+
+    folder = tmp_path_factory.mktemp("log")
+    data = read_yaml(packaged_config("px4-quadx"))
+    data["faults"] = [{"rotor": 2, "step": {"at": 3.0, "to": 0.7}}]
+    data["sim"]["duration"] = 6.0
+    (folder / "px.yaml").write_text(yaml.safe_dump(data))
+    return write_log(simulate(parse_config(data), seed=5), LogPlan(seed=2), folder)
+
+
+# ---- concurrent runs writing one output
+
+
+def test_a_concurrent_run_never_replaces_the_file_without_force(tmp_path):
+    """Run A passes its up-front check and starts writing (its temporary appears), is frozen,
+    run B writes the same -o; A, resumed, must keep B's file and say so in one line."""
+    (tmp_path / "s.yaml").write_text("airframe: {preset: paper}\nsim: {duration: 2}\n")
+    args = ["simulate", "s.yaml", "-o", "same.h5", "--quiet"]
+    a = subprocess.Popen(
+        [*QUADCAP, *args, "--seed", "1"], cwd=tmp_path, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        wait_for(lambda: temporaries(tmp_path) != [], "run A's temporary")
+        a.send_signal(signal.SIGSTOP)
+        b = quadcap([*args, "--seed", "2"], tmp_path)
+        assert b.returncode == 0 and "wrote same.h5" in b.stdout, b.stderr
+    finally:
+        a.send_signal(signal.SIGCONT)
+    out, err = a.communicate(timeout=LIMIT_BOUND)
+    one_line(subprocess.CompletedProcess(a.args, a.returncode, out, err), 2, "-o/--output")
+    assert "same.h5" in err and "--force" in err and "wrote" not in out
+    with h5py.File(tmp_path / "same.h5") as f:
+        assert f.attrs["seed"] == 2  # B's result survives
+    assert temporaries(tmp_path) == []
+    forced = quadcap([*args, "--seed", "3", "--force"], tmp_path)  # --force still replaces
+    assert forced.returncode == 0, forced.stderr
+    with h5py.File(tmp_path / "same.h5") as f:
+        assert f.attrs["seed"] == 3
+
+
+# ---- file-size limit (a full disk): one line naming the file, nothing left, no crash
+
+FSIZE = 8_000  # bytes: every results file of these runs is larger
+
+
+@pytest.mark.parametrize(
+    "args, output",
+    [
+        (["simulate", "paper", "-o", "out.h5", "--quiet"], "out.h5"),
+        (["epsilon", "--trials", "3000", "--rho", "0.5", "-o", "out.h5", "--quiet"], "out.h5"),
+        (["fit-rho", "--samples", "20", "--steps", "4", "-o", "out.h5", "--quiet"], "out.h5"),
+        (["fit-rho", "--samples", "20", "--steps", "4", "--plot", "f.png", "--quiet"], "f.png"),
+    ],
+    ids=["simulate", "epsilon", "fit-rho", "fit-rho-plot"],
+)
+def test_a_file_size_limit_is_one_line(args, output, tmp_path):
+    proc = quadcap(args, tmp_path, preexec_fn=limited(fsize=FSIZE))
+    one_line(proc, 1, output)
+    assert "File too large" in proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("workers", [None, "1", "2"], ids=["one-log", "3-logs-1", "3-logs-2"])
+def test_a_file_size_limit_in_replay(workers, flight_log, tmp_path):
+    ulg, _ = flight_log
+    config = str(ulg.parent / "px.yaml")
+    if workers is None:
+        proc = quadcap(["replay", str(ulg), "--config", config, "-o", "r.h5"], tmp_path,
+                       preexec_fn=limited(fsize=FSIZE))  # fmt: skip
+        one_line(proc, 1, "r.h5: File too large")
+        assert list(tmp_path.iterdir()) == []
+        return
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for i in range(3):
+        shutil.copy(ulg, logs / f"l{i}.ulg")
+    out = tmp_path / "out"
+    out.mkdir()
+    args = ["replay", str(logs), "--config", config, "-o", str(out), "--workers", workers]
+    proc = quadcap(args, tmp_path, preexec_fn=limited(fsize=FSIZE))
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    errors = proc.stderr.splitlines()
+    assert len(errors) == 3 and all("File too large" in e for e in errors), errors
+    assert sorted(p.name for p in out.iterdir()) == ["events.csv"]  # the table of errors
+
+
+# ---- memory limit: std::bad_alloc and MemoryError are one line
+
+MEMORY = 1_500_000_000  # bytes of address space (the interpreter and libraries take ~0.7 GB)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["fit-rho", "octo-scenario", "--steps", "8", "--allow-large", "--quiet"],
+        ["epsilon", "--trials", "10000000", "--rho", "0.5", "--quiet"],
+    ],
+    ids=["fit-rho-bad-alloc", "epsilon-trials"],
+)
+def test_a_memory_limit_is_one_line(args, tmp_path):
+    proc = quadcap(args, tmp_path, preexec_fn=limited(**{"as": MEMORY}))
+    one_line(proc, 1, "out of memory")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_enumeration_guard_sees_the_memory_limit(tmp_path):
+    proc = quadcap(["fit-rho", "octo-scenario", "--steps", "8", "--quiet"], tmp_path,
+                   preexec_fn=limited(**{"as": MEMORY}))  # fmt: skip
+    one_line(proc, 2, "--steps")
+
+
+# ---- signals after the commit point, and hang-ups
+
+
+def test_a_signal_ends_a_run_blocked_on_a_full_stdout(tmp_path):
+    """simulate --json with stdout a pipe nobody reads, already full: once its file is in
+    place it blocks printing; SIGTERM must still end it at once, saying the file is complete."""
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
+    with contextlib.suppress(BlockingIOError):
+        while True:
+            os.write(write_end, b"x" * 65536)
+    os.set_blocking(write_end, True)
+    proc = subprocess.Popen(
+        [*QUADCAP, "simulate", "paper", "--json", "-o", "out.h5", "--seed", "1"],
+        cwd=tmp_path, stdout=write_end, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    os.close(write_end)
+    try:
+        wait_for(lambda: (tmp_path / "out.h5").exists(), "the results file")
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+        assert time.monotonic() - sent < 5.0
+    finally:
+        os.close(read_end)
+    assert proc.returncode == 130, err
+    assert err.strip() == "quadcap: interrupted after writing out.h5 (complete)", err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.h5"]
+
+
+def test_sighup_is_an_interruption(tmp_path):
+    (tmp_path / "long.yaml").write_text(
+        "airframe: {preset: paper}\nsim: {duration: 2000}\nassessment: {epsilon: 0.4, N: 4}\n"
+    )
+    proc = subprocess.Popen([*QUADCAP, "simulate", "long.yaml", "--quiet", "-o", "out.h5"],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    wait_for(lambda: temporaries(tmp_path) != [], "the temporary results file")
+    proc.send_signal(signal.SIGHUP)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and err.strip() == "quadcap: interrupted", err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.yaml"]
+
+
+def children(pid: int) -> list[int]:
+    text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    return [int(c) for c in text.split()]
+
+
+def gone(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return True
+    return state == "Z"
+
+
+def test_sighup_during_a_replay_of_many_logs_leaves_nothing(flight_log, tmp_path):
+    ulg, _ = flight_log
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for i in range(12):
+        shutil.copy(ulg, logs / f"l{i:02d}.ulg")
+    out = tmp_path / "out"
+    out.mkdir()
+    args = ["replay", str(logs), "--config", str(ulg.parent / "px.yaml"), "-o", str(out),
+            "--workers", "2"]  # fmt: skip
+    proc = subprocess.Popen([*QUADCAP, *args], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    wait_for(lambda: any(p.name.endswith(".staged") for p in out.iterdir()), "a staged file")
+    workers = children(proc.pid)
+    proc.send_signal(signal.SIGHUP)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and err.strip() == "quadcap: interrupted", err
+    assert list(out.iterdir()) == []
+    wait_for(lambda: all(gone(w) for w in workers), "the workers to end", bound=10)
+
+
+# ---- replay inputs
+
+
+def damaged_csv(source: Path, folder: Path, how: str) -> Path:
+    """A copy of a ulog2csv folder with one kind of damage."""
+    log = folder / how
+    shutil.copytree(source, log)
+    for path in log.glob("*.csv"):
+        lines = path.read_text().splitlines()
+        head, rows = lines[0], [r.split(",") for r in lines[1:]]
+        names = head.split(",")
+        if how == "jump":  # every topic's clock jumps by 1e15 us halfway
+            for r in rows[len(rows) // 2 :]:
+                for j, n in enumerate(names):
+                    if n in ("timestamp", "timestamp_sample"):
+                        r[j] = str(int(r[j]) + 10**15)
+        elif how == "burst" and "angular_velocity" in path.name:  # rates in 1 us bursts of 10
+            for i, r in enumerate(rows):
+                r[0] = r[1] = str(20_000_000 + (i // 10) * 4000 + i % 10)
+        elif how == "nan-z" and "local_position" in path.name:
+            for r in rows:
+                r[names.index("z")] = "nan"
+        elif how == "header-only" and "land_detected" in path.name:
+            rows = []
+        path.write_text("\n".join([head, *(",".join(r) for r in rows)]) + "\n")
+    return log
+
+
+@pytest.mark.parametrize(
+    "how, expect",
+    [
+        ("jump", "rows"),
+        ("burst", "median step"),
+        ("nan-z", "vehicle_local_position"),
+        ("header-only", "vehicle_land_detected"),
+    ],
+)
+def test_a_damaged_log_is_one_line(how, expect, flight_log, tmp_path):
+    _, csv = flight_log
+    log = damaged_csv(csv, tmp_path, how)
+    proc = quadcap(["replay", str(log), "--config", str(csv.parent / "px.yaml"), "-o", "r.h5"],
+                   tmp_path)  # fmt: skip
+    assert how in one_line(proc, 2, expect)
+    assert not (tmp_path / "r.h5").exists() and temporaries(tmp_path) == []
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_one_bad_log_is_its_row_and_the_others_are_written(workers, flight_log, tmp_path):
+    ulg, csv = flight_log
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    shutil.copy(ulg, logs / "a.ulg")
+    shutil.copy(ulg, logs / "c.ulg")
+    (logs / "b.ulg").write_bytes(b"ULog" + bytes(300))  # not a readable log
+    bad = damaged_csv(csv, tmp_path, "jump")
+    out = tmp_path / "out"
+    out.mkdir()
+    args = ["replay", *sorted(map(str, logs.iterdir())), str(bad), "--config",
+            str(csv.parent / "px.yaml"), "-o", str(out), "--workers", workers]  # fmt: skip
+    proc = quadcap(args, tmp_path)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert len(proc.stderr.splitlines()) == 2, proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["a.h5", "c.h5", "events.csv"]
+    table = (out / "events.csv").read_text()
+    assert "b.ulg" in table and "jump" in table
+
+
+def test_a_killed_worker_is_its_logs_row(flight_log, tmp_path):
+    from quadcap import replay as rp
+
+    def killed(*args: Any) -> dict:
+        os.kill(os.getpid(), signal.SIGKILL)
+        return {}
+
+    original = rp.replay_one
+    try:
+        rp.replay_one = killed  # type: ignore[assignment]
+        rows = rp._in_processes([("a.ulg",), ("b.ulg",)], 2, None)
+    finally:
+        rp.replay_one = original
+    assert [r["status"] for r in rows] == ["error", "error"]
+    assert all("killed (SIGKILL)" in r["error"] for r in rows), rows
+
+
+# ---- plot on damaged results files
+
+
+@pytest.fixture(scope="module")
+def results_files(tmp_path_factory, flight_log) -> dict[str, Path]:
+    from quadcap import replay as rp
+    from quadcap import scenario
+    from quadcap.config import load_config, parse_config
+
+    folder = tmp_path_factory.mktemp("results")
+    data = copy.deepcopy(PAPER)
+    data["sim"]["duration"] = 0.3
+    scenario.simulate(parse_config(data), 1, output=folder / "sim.h5")
+    ulg, _ = flight_log
+    run = rp.replay(ulg, load_config(ulg.parent / "px.yaml"))
+    rp.write_results(run, folder / "replay.h5")
+    return {"simulation": folder / "sim.h5", "replay": folder / "replay.h5"}
+
+
+def _drop(key: str) -> Callable[[h5py.File], None]:
+    return lambda f: f.__delitem__(key)
+
+
+def _replace(key: str, value: Any) -> Callable[[h5py.File], None]:
+    def edit(f: h5py.File) -> None:
+        del f[key]
+        if isinstance(value, str) and value == "group":
+            f.create_group(key)
+        else:
+            f[key] = value
+
+    return edit
+
+
+def _summary(text: str) -> Callable[[h5py.File], None]:
+    return lambda f: f.attrs.__setitem__("summary", text)
+
+
+DAMAGE = {
+    "no-truth-x": ("simulation", _drop("truth/x")),
+    "no-rho-true": ("simulation", _drop("assessment/rho_true")),
+    "replay-no-command-f": ("replay", _drop("command/f")),
+    "wrong-rows": ("simulation", _replace("estimate/k", np.zeros((5, 4)))),
+    "wrong-columns": ("simulation", _replace("estimate/x", np.zeros((301, 3)))),
+    "text-dataset": ("simulation", _replace("assessment/P", "text")),
+    "group-as-dataset": ("simulation", _replace("truth", np.zeros(3))),
+    "dataset-as-group": ("simulation", _replace("assessment/P", "group")),
+    "time-as-group": ("simulation", _replace("time", "group")),
+    "summary-not-json": ("simulation", _summary("{not json")),
+    "summary-a-list": ("simulation", _summary("[1, 2]")),
+    "summary-crash-text": ("simulation", _summary(json.dumps({"crash_time": "soon"}))),
+    "replay-summary-events": ("replay", _summary(json.dumps({"events": [1]}))),
+    "replay-summary-spans": ("replay", _summary(json.dumps({"hover_infeasible": [[1]]}))),
+}
+
+
+@pytest.mark.parametrize("damage", list(DAMAGE))
+def test_plot_refuses_a_damaged_results_file(damage, results_files, tmp_path):
+    kind, edit = DAMAGE[damage]
+    path = tmp_path / f"{damage}.h5"
+    shutil.copy(results_files[kind], path)
+    with h5py.File(path, "r+") as f:
+        edit(f)
+    proc = quadcap(["plot", path.name], tmp_path)
+    one_line(proc, 2, f"{damage}.h5")
+    assert "damaged" in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]

@@ -125,11 +125,7 @@ TrialBatch run_trials(const EpsilonSpec& spec, std::uint64_t seed, std::uint64_t
     };
     int n = threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency());
     n = static_cast<int>(std::clamp<std::int64_t>(n, 1, std::max<std::int64_t>(1, count / kBlock)));
-    std::vector<std::thread> pool;
-    pool.reserve(n - 1);
-    for (int t = 1; t < n; ++t) pool.emplace_back(work);
-    work();
-    for (auto& t : pool) t.join();
+    cancel::run_on_threads(n - 1, work);
     cancel::check();
     return out;
 }

@@ -509,11 +509,11 @@ def _in_processes(
                 receive, send = context.Pipe(duplex=False)
                 # A signal during the fork is held: raised in the fork hooks it would be
                 # swallowed ("Exception ignored").
-                with interrupt.deferred():
+                with interrupt.deferred():  # and one started is one stopped if interrupted
                     process = context.Process(target=_worker, args=(send, jobs[i]), daemon=True)
                     process.start()
+                    running[receive] = (i, process)
                 send.close()
-                running[receive] = (i, process)
             for ready in cast(
                 "list[Connection]", multiprocessing.connection.wait(list(running), interrupt.POLL)
             ):

@@ -10,7 +10,11 @@
 
 #include <atomic>
 #include <cstdint>
+#include <exception>
+#include <mutex>
 #include <stdexcept>
+#include <thread>
+#include <vector>
 
 namespace quadcap {
 
@@ -36,6 +40,34 @@ inline void advance(std::int64_t units) { done.fetch_add(units, std::memory_orde
 inline void check(std::int64_t units = 0) {
     if (units != 0) advance(units);
     if (requested()) throw Cancelled();
+}
+
+// Runs work() on the calling thread and `extra` more std::threads, joins them all and rethrows
+// the first exception any of them raised (std::bad_alloc under a memory limit above all: an
+// exception leaving a std::thread, or a joinable thread destroyed, ends the process).
+template <class Work>
+void run_on_threads(int extra, Work&& work) {
+    std::exception_ptr error;
+    std::mutex mutex;
+    auto guarded = [&] {
+        try {
+            work();
+        } catch (...) {
+            const std::lock_guard<std::mutex> lock(mutex);
+            if (!error) error = std::current_exception();
+        }
+    };
+    std::vector<std::thread> pool;
+    try {
+        pool.reserve(static_cast<std::size_t>(extra));
+        for (int t = 0; t < extra; ++t) pool.emplace_back(guarded);
+    } catch (...) {  // no thread could be started: the caller's share is all there is
+        const std::lock_guard<std::mutex> lock(mutex);
+        if (!error) error = std::current_exception();
+    }
+    guarded();
+    for (auto& t : pool) t.join();
+    if (error) std::rethrow_exception(error);
 }
 
 }  // namespace cancel

@@ -69,13 +69,7 @@ std::vector<Visitor> run_per_first_index(int first_count, const Visitor& proto, 
         for (int i = counter++; i < first_count; i = counter++) task(i, visitors[i]);
     };
     threads = std::max(1, std::min(threads, first_count));
-    if (threads == 1) {
-        work();
-    } else {
-        std::vector<std::thread> pool;
-        for (int t = 0; t < threads; ++t) pool.emplace_back(work);
-        for (auto& t : pool) t.join();
-    }
+    cancel::run_on_threads(threads - 1, work);
     cancel::check();  // a cancelled enumeration returned early from its tasks
     return visitors;
 }
