@@ -1091,6 +1091,9 @@ def damaged_csv(source: Path, folder: Path, how: str) -> Path:
                 r[names.index("z")] = "nan"
         elif how == "header-only" and "land_detected" in path.name:
             rows = []
+        elif how == "nan-rates" and "angular_velocity" in path.name:  # a block of NaN
+            for r in rows[len(rows) // 3 : len(rows) // 2]:
+                r[names.index("xyz[0]")] = "nan"
         path.write_text("\n".join([head, *(",".join(r) for r in rows)]) + "\n")
     return log
 
@@ -1102,6 +1105,7 @@ def damaged_csv(source: Path, folder: Path, how: str) -> Path:
         ("burst", "median step"),
         ("nan-z", "vehicle_local_position"),
         ("header-only", "vehicle_land_detected"),
+        ("nan-rates", "vehicle_angular_velocity field xyz[0] is not finite at"),
     ],
 )
 def test_a_damaged_log_is_one_line(how, expect, flight_log, tmp_path):

@@ -541,6 +541,24 @@ def check_clock(
     )
 
 
+def check_finite(
+    log: RawLog, time: np.ndarray, values: np.ndarray, sources: list[tuple[str, str]]
+) -> None:
+    """ConfigError naming the log, topic, field and time when a column of `values` (on the
+    clock `time`) is not finite; `sources` gives each column's (topic, field)."""
+    bad = ~np.isfinite(values)
+    if not bad.any():
+        return
+    rows, columns = np.nonzero(bad)
+    row, column = int(rows[0]), int(columns[np.argmin(rows)])
+    topic, name = sources[column]
+    count = int(bad[:, column].sum())
+    raise ConfigError(
+        f"{log.path}: topic {topic} field {name} is not finite at {time[row]:.3f} s "
+        f"({count} of {len(time)} clock rows)"
+    )
+
+
 def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     """States and thrust commands of a raw log on the clock of its body-rate topic, inside the
     flight window. `f_max` (N, airframe order) scales the thr_mdl_fac model."""
@@ -630,6 +648,12 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     f = thrust(settings.thrust, throttle, np.asarray(f_max)[None, :], fac, ratio)
     f[stopped] = 0.0
     info["stop_below"] = settings.thrust.stop_below
+    rate = RATE_FIELDS[rate_topic]
+    states = [(ATTITUDE, "q")] * 3 + [(POSITION, "z")]
+    states += [(rate_topic, f"{rate}[{i}]") for i in range(3)] + [(POSITION, "vz")]
+    check_finite(log, time, x, states)
+    outputs_of = {rotor: j for j, rotor in enumerate(settings.motors)}
+    check_finite(log, time, f, [(command_topic, f"{base}[{outputs_of[r + 1]}]") for r in range(m)])
     return FlightLog(
         time=time,
         dt=dt,
