@@ -10,6 +10,7 @@ import numpy as np
 from quadcap.replay import per_step_tuning
 from quadcap.scenario import Plan
 from reference_loop import Reference, jacobian
+from scipy.linalg import sqrtm
 
 KEYS = ("x_hat", "d_hat", "k_hat", "k_std", "P", "rho_fit", "rho_exact")
 
@@ -25,12 +26,30 @@ def transition(ref: Reference, xa: np.ndarray, u_c: np.ndarray, dt: float) -> np
     return f
 
 
-def rts(ref: Reference, xs: np.ndarray, ps: np.ndarray, u_c: np.ndarray, dt: float):
+def walk_covariances(ref: Reference, r_d: np.ndarray, walk: np.ndarray) -> np.ndarray:
+    """Per-step covariance of the fault walk (N x 4 x 4) for per-rotor factors walk (N x m):
+    R_d^1/2 G diag(s) G^T R_d^1/2, G = (B_f B_f^T)^-1/2 B_f (scipy's matrix square root)."""
+    g = np.real(sqrtm(np.linalg.inv(ref.bf @ ref.bf.T))) @ ref.bf
+    root = np.sqrt(r_d)[:, None] * g
+    return np.einsum("ij,nj,kj->nik", root, walk, root)
+
+
+def predict(ref: Reference, xa, p, u_c, dt, q_d=None):
+    """The EKF prior, with the fault walk's covariance q_d instead of diag(R_d) if given."""
+    x_p, p_p = ref.ekf_predict(xa, p, u_c, dt)
+    if q_d is not None:
+        p_p = p_p.copy()
+        p_p[8:, 8:] += q_d - np.diag(ref.qd[8:])
+    return x_p, p_p
+
+
+def rts(ref: Reference, xs: np.ndarray, ps: np.ndarray, u_c: np.ndarray, dt: float, q_d=None):
     """Smoothed means and covariances from the filter's posteriors xs (N x 12), ps (N x 12 x
-    12) and the commands u_c (N x 4, row i held from t_i)."""
+    12) and the commands u_c (N x 4, row i held from t_i); q_d: the fault walk's covariance of
+    each step (N x 4 x 4), or None (diag(R_d))."""
     xs, ps = xs.copy(), ps.copy()
     for i in range(len(xs) - 2, -1, -1):
-        x_p, p_p = ref.ekf_predict(xs[i], ps[i], u_c[i], dt)
+        x_p, p_p = predict(ref, xs[i], ps[i], u_c[i], dt, None if q_d is None else q_d[i])
         f = transition(ref, xs[i], u_c[i], dt)
         c = ps[i] @ f.T @ np.linalg.inv(p_p)
         xs[i] = xs[i] + c @ (xs[i + 1] - x_p)
@@ -67,13 +86,16 @@ def replay_reference(
     margin=None,
     reference: np.ndarray | None = None,
     smooth: bool = False,
+    walk: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """The causal series by KEYS, the innovations and their variances, the filter's posterior
-    covariances `cov`; with `smooth`, the same KEYS with the suffix `_smooth`."""
+    covariances `cov`; with `smooth`, the same KEYS with the suffix `_smooth`; walk: per-rotor
+    factors on the fault walk (N x m), as run_replay's."""
     ref = Reference(plan.config.airframe, plan, margin)
     q, r_d = per_step_tuning(plan.config, dt)
     ref.qd = np.concatenate([np.zeros(4), q, r_d])
     n = len(measured)
+    q_d = None if walk is None else walk_covariances(ref, r_d, walk)
 
     def assess(xa, k_hat, i):
         x_ref = np.zeros(8)
@@ -99,7 +121,7 @@ def replay_reference(
         covs.append(p)
         if i + 1 == n:
             break
-        xa, p = ref.ekf_predict(xa, p, ref.bf @ thrust[i], dt)
+        xa, p = predict(ref, xa, p, ref.bf @ thrust[i], dt, None if q_d is None else q_d[i])
         innovation[i + 1] = measured[i + 1] - xa[:8]
         variance[i + 1] = np.diag(p)[:8] + ref.r
         xa, p = ref.ekf_update(xa, p, measured[i + 1])
@@ -112,7 +134,7 @@ def replay_reference(
     if not smooth:
         return out
     u_c = thrust @ ref.bf.T
-    xs, ps = rts(ref, np.hstack([out["x_hat"], out["d_hat"]]), out["cov"], u_c, dt)
+    xs, ps = rts(ref, np.hstack([out["x_hat"], out["d_hat"]]), out["cov"], u_c, dt, q_d)
     smoothed: dict[str, list] = {k: [] for k in KEYS}
     k_hat = np.ones(ref.m)
     for i in range(n):

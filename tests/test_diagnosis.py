@@ -198,3 +198,46 @@ def test_measurement_noise_matches_the_innovations_covariance():
     valid = np.ones(n, dtype=bool)
     found = diagnosis.measurement_noise(nu, prior + r, r, valid)
     assert found == pytest.approx(r_true, rel=0.05)
+
+
+def test_a_commanded_thrust_cut_is_not_free_fall():
+    """An autopilot braking a climb: thrust cut to a fifth of the weight for a second, so the
+    vehicle decelerates at 0.8 g as commanded; the same deceleration with the thrust still at
+    the weight (a motor failure) is free fall."""
+    time, x, f = hover_flight(20.0)
+    cut = (time >= 8) & (time < 9)
+    x[:, 7] = 5.0 - 0.8 * G * np.clip(time - 8, 0, 1)  # climbing at 5 m/s, then braking
+    x[:, 3] = 10 + np.cumsum(x[:, 7]) / 50.0
+    braking = f.copy()
+    braking[cut] *= 0.2
+    assert diagnosis.outside_hover_model(time, x, braking, MASS, G, RULE) == []
+    (stretch,) = diagnosis.outside_hover_model(time, x, f, MASS, G, RULE)
+    assert stretch.reason == diagnosis.FREE_FALL
+    assert 7.7 <= time[stretch.start] <= 8.3
+
+
+def test_change_walk_frees_a_rotor_only_at_its_change_points():
+    """The second smoothed pass's walk: 1 for rotor 1 within evidence / 2 of its onset and end,
+    1 for all rotors in the first evidence s of the stretch, the floor for a healthy rotor
+    elsewhere; inside the event it follows the command's range times the loss."""
+    n, rate = 3000, 100.0
+    time = np.arange(n) / rate
+    valid = np.ones(n, dtype=bool)
+    f = np.full((n, M), 3.0)
+    f[1500:1600, 0] += np.linspace(0.0, 2.0, 100)  # the command of the faulty rotor moves by 2 N
+    f[1600:2000, 0] = 5.0
+    k = np.ones((n, M))
+    k[1000:2000, 0] = 0.5
+    event = {"rotor": 1, "onset": 10.0, "end": 20.0}
+    rotor_walk = 0.04  # N^2 per row
+    walk = diagnosis.change_walk(time, [event], valid, RULE, f, k, rotor_walk)
+    half = RULE.evidence / 2
+    near = (np.abs(time - 10.0) <= half) | (np.abs(time - 20.0) <= half)
+    assert np.all(walk[near, 0] == 1.0) and np.all(walk[time <= RULE.evidence] == 1.0)
+    healthy = time > RULE.evidence
+    assert np.all(walk[healthy, 1:] == diagnosis.SEGMENT_WALK)
+    quiet = (time > 11) & (time < 14)
+    assert np.all(walk[quiet, 0] == diagnosis.SEGMENT_WALK)  # a steady command: the floor
+    rows = int(RULE.evidence * rate)
+    # the window of row 1550 holds the whole 2 N ramp: (loss 0.5 x 2 N)^2 over the walk's variance
+    assert walk[1550, 0] == pytest.approx((0.5 * 2.0) ** 2 / (rotor_walk * rows))

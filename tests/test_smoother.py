@@ -103,6 +103,29 @@ def test_smoother_matches_numpy_port(short_quad):
     assert causal.capability_smooth.shape == (0,)
 
 
+def test_per_rotor_walk_matches_numpy_port(short_quad):
+    """run_replay's `walk`: per-rotor factors on the fault walk, random in [1e-4, 1] and held
+    in blocks, against the port's R_d^1/2 G diag(s) G^T R_d^1/2 (scipy's sqrtm for
+    (B_f B_f^T)^-1/2); all factors 1 is the tuning's walk (to rounding: G G^T = I in exact
+    arithmetic)."""
+    config, flight, acai = short_quad
+    p = plan(config)
+    n, m = flight.f.shape
+    rng = np.random.default_rng(8)
+    walk = np.repeat(10.0 ** rng.uniform(-4, 0, (n // 25 + 1, m)), 25, axis=0)[:n]
+    spec = replay.build_spec(p, flight.dt)
+    result = _core.run_replay(spec, flight.x, flight.f, None, walk)
+    ref = replay_reference(p, flight.x, flight.f, flight.dt, acai, smooth=True, walk=walk)
+    for key, field in {**CPP_FIELDS, **SMOOTH_FIELDS}.items():
+        close(getattr(result, field), ref[key], 1e-9, field)
+    plain = _core.run_replay(spec, flight.x, flight.f)
+    ones = _core.run_replay(spec, flight.x, flight.f, None, np.ones((n, m)))
+    for field in (*CPP_FIELDS.values(), *SMOOTH_FIELDS.values()):
+        close(getattr(ones, field), getattr(plain, field), 1e-12, field)
+    with pytest.raises(ValueError, match="walk"):
+        _core.run_replay(spec, flight.x, flight.f, None, np.ones((n, m + 1)))
+
+
 def test_hexacopter_smoother_matches_numpy_port():
     """Six rotors: the bounded, tie-broken fit on the smoothed d, and k_std through
     (A^T A + w^2 I)^-1 A^T, against the port (bounded solves agree to 1e-7, as in

@@ -93,9 +93,8 @@ def test_synthetic_hover_measures_like_the_real_log(tmp_path):
 
 # ---------------------------------------------------------------- synthetic cases
 
-# Measured on ddd99aa plus the lead's uncommitted diagnosis (replay.py, diagnosis.py).
+# Measured with the per-rotor walk of the second smoothed pass (docs/method.md §9.5).
 XFAIL = {
-    ("loss-r1", "smoothed"): "level +0.11 (event health 0.11 for k = 0; goal within 0.1)",
     ("loss-r1", "causal"): "level +0.14 (event health 0.14 for k = 0; goal within 0.1)",
 }
 
@@ -122,9 +121,6 @@ def test_synthetic_case_is_diagnosed(synthetic, name, estimate):
     assert lm.synthetic_goal(row)
 
 
-@pytest.mark.xfail(
-    strict=True, reason="smoothed / causal k error 0.83-0.98 over the 9 cases (goal <= 0.5)"
-)
 def test_smoothed_k_error_is_at_most_half_the_causal(synthetic):
     ratios = {
         name: lm.error_ratio(rows["smoothed"], rows["causal"]) for name, rows in synthetic.items()

@@ -53,12 +53,15 @@ void bind_replay(py::module_& m) {
     m.def(
         "run_replay",
         [](const ReplaySpec& spec, const Eigen::Ref<const Series>& measured,
-           const Eigen::Ref<const Series>& thrust, const std::optional<Series>& reference) {
+           const Eigen::Ref<const Series>& thrust, const std::optional<Series>& reference,
+           const std::optional<Series>& walk) {
             py::gil_scoped_release release;
-            return reference ? run_replay(spec, measured, thrust, *reference)
-                             : run_replay(spec, measured, thrust);
+            return run_replay(spec, measured, thrust, reference ? *reference : Series(0, 8),
+                              walk ? *walk : Series(0, 0));
         },
         py::arg("spec"), py::arg("measured"), py::arg("thrust"), py::arg("reference") = py::none(),
+        py::arg("walk") = py::none(),
         "The assessment driven by measured states (N x 8) and thrust commands (N x m, N); "
-        "reference: N x 8 set-points of P (NaN: level flight along the estimate), or None.");
+        "reference: N x 8 set-points of P (NaN: level flight along the estimate), or None; "
+        "walk: N x m factors on each rotor's share of the fault walk R_d, or None (all 1).");
 }

@@ -51,6 +51,11 @@ std::array<double, kJacobianNonzeros> jacobian_entries(const RigidBody& body, co
 
 void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Control& u_c,
                      Augmented& x_prior, Covariance& p_prior) const {
+    prior(x_in, p_in, u_c, fault_walk(), x_prior, p_prior);
+}
+
+void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Control& u_c,
+                     const Eigen::Matrix4d& q_d, Augmented& x_prior, Covariance& p_prior) const {
     const State x = x_in.head<8>();
     const Control u = u_c - x_in.tail<4>();  // u = u_c - d (paper eq. 13)
     const std::array<double, kJacobianNonzeros> g = jacobian_entries(body_, x, u);
@@ -63,7 +68,8 @@ void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Contro
     Covariance mg = Covariance::Zero();
     for (int n = 0; n < kJacobianNonzeros; ++n) mg.col(kPattern[n][0]) += g[n] * mm.col(kPattern[n][1]);
     p_prior = mm + dt_ * mg;
-    p_prior.diagonal() += q_diag_;
+    p_prior.diagonal().head<8>() += q_diag_.head<8>();
+    p_prior.bottomRightCorner<4, 4>() += q_d;
 
     const State dx = state_derivative(body_, x, u);
     x_prior = x_in;
@@ -79,6 +85,10 @@ Covariance FaultEkf::transition(const Augmented& x, const Control& u_c) const {
 }
 
 void FaultEkf::predict(const Control& u_c) { prior(x_, p_, u_c, x_, p_); }
+
+void FaultEkf::predict(const Control& u_c, const Eigen::Matrix4d& q_d) {
+    prior(x_, p_, u_c, q_d, x_, p_);
+}
 
 void FaultEkf::update(const Measurement& y) {
     // H = [I 0] and R diagonal: the eight measurements are independent scalars, and processing

@@ -2,6 +2,7 @@
 
 #include "quadcap/cancel.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <stdexcept>
 
@@ -34,11 +35,29 @@ State reference_at(const Eigen::Ref<const Series>& reference, Eigen::Index i, co
     return x_ref;
 }
 
+// q_d = R_d^1/2 G diag(s) G^T R_d^1/2 with G = (B_f B_f^T)^-1/2 B_f (replay.hpp).
+class RotorWalk {
+public:
+    RotorWalk(const Effectiveness& bf, const Eigen::Vector4d& fault) {
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eig(bf * bf.transpose());
+        const Eigen::Vector4d root = fault.cwiseSqrt();
+        g_ = root.asDiagonal() * eig.operatorInverseSqrt() * bf;  // R_d^1/2 G
+    }
+    bool defined() const { return g_.allFinite(); }
+    Eigen::Matrix4d operator()(const RotorVector& s) const {
+        return g_ * s.asDiagonal() * g_.transpose();
+    }
+
+private:
+    Effectiveness g_;
+};
+
 }  // namespace
 
 ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& measured,
                         const Eigen::Ref<const Series>& thrust,
-                        const Eigen::Ref<const Series>& reference) {
+                        const Eigen::Ref<const Series>& reference,
+                        const Eigen::Ref<const Series>& walk) {
     spec.validate();
     const Eigen::Index n = measured.rows();
     const int m = spec.rotors();
@@ -50,6 +69,11 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     if (reference.rows() != 0 && (reference.rows() != n || reference.cols() != 8))
         throw std::invalid_argument("reference: expected " + std::to_string(n) +
                                     " x 8 (rows of measured x states) or none");
+    if (walk.rows() != 0 && (walk.rows() != n || walk.cols() != m))
+        throw std::invalid_argument("walk: expected " + std::to_string(n) + " x " +
+                                    std::to_string(m) + " (rows of measured x rotors) or none");
+    if (walk.rows() != 0 && !(walk.minCoeff() >= 0.0))
+        throw std::invalid_argument("walk: factors must be >= 0");
     if (!measured.allFinite()) throw std::invalid_argument("measured: not finite");
     if (!thrust.allFinite()) throw std::invalid_argument("thrust: not finite");
 
@@ -73,6 +97,10 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     };
     FaultAssessment assessment = make_assessment();
     assessment.reset(measured.row(0).transpose());
+    const Eigen::Matrix4d tuned = assessment.filter_model().fault_walk();
+    const RotorWalk rotor_walk(bf, spec.ekf.fault);
+    if (walk.rows() != 0 && !rotor_walk.defined())
+        throw std::invalid_argument("walk: needs B_f B_f^T invertible");
     auto assess = [&](Eigen::Index row) {
         assessment.assess_margin();
         assessment.assess_capability(
@@ -95,13 +123,15 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
         out.rho_exact(i) = assessment.rho_exact();
         if (i + 1 == n) break;
         f_c = thrust.row(i).transpose();
+        const Eigen::Matrix4d q_d = walk.rows() ? rotor_walk(walk.row(i).transpose()) : tuned;
         if (spec.smooth) {
             FilterRecord& r = records[static_cast<std::size_t>(i)];
             r.estimate = assessment.estimate();
             r.covariance = assessment.filter_model().covariance();
             r.command = bf * f_c;
+            r.fault_walk = q_d;
         }
-        if (!assessment.filter(f_c, measured.row(i + 1).transpose())) {
+        if (!assessment.filter(f_c, measured.row(i + 1).transpose(), q_d)) {
             out.failure_time = static_cast<double>(i + 1) * spec.dt;
             rows = i + 1;
             break;

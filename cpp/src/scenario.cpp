@@ -204,8 +204,13 @@ void FaultAssessment::reset(const State& x0) {
 }
 
 bool FaultAssessment::filter(const RotorVector& f_c, const Measurement& y) {
+    return filter(f_c, y, ekf_.fault_walk());
+}
+
+bool FaultAssessment::filter(const RotorVector& f_c, const Measurement& y,
+                             const Eigen::Matrix4d& q_d) {
     const Control u_c = bf_ * f_c;
-    ekf_.predict(u_c);
+    ekf_.predict(u_c, q_d);
     ekf_.update(y);
     return ekf_.estimate().allFinite();
 }

@@ -12,7 +12,7 @@ void smooth(const FaultEkf& model, std::vector<FilterRecord>& records) {
         if (((n - 2 - i) & 1023) == 1023) cancel::check();
         FilterRecord& r = records[static_cast<std::size_t>(i)];
         const FilterRecord& next = records[static_cast<std::size_t>(i + 1)];
-        model.prior(r.estimate, r.covariance, r.command, x_prior, p_prior);
+        model.prior(r.estimate, r.covariance, r.command, r.fault_walk, x_prior, p_prior);
         const Covariance f = model.transition(r.estimate, r.command);
         // C^T = P_p^-1 F P_i|i (P_p and P_i|i symmetric).
         Covariance gain_t;

@@ -789,9 +789,9 @@ def reset_cancel() -> None:
     """
 def rk4_step(body: RigidBody, x: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], u: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 1]"], dt: typing.SupportsFloat | typing.SupportsIndex) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"]:
     ...
-def run_replay(spec: ReplaySpec, measured: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], thrust: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], reference: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None = None) -> ReplayResult:
+def run_replay(spec: ReplaySpec, measured: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], thrust: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], reference: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None = None, walk: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] | None = None) -> ReplayResult:
     """
-    The assessment driven by measured states (N x 8) and thrust commands (N x m, N); reference: N x 8 set-points of P (NaN: level flight along the estimate), or None.
+    The assessment driven by measured states (N x 8) and thrust commands (N x m, N); reference: N x 8 set-points of P (NaN: level flight along the estimate), or None; walk: N x m factors on each rotor's share of the fault walk R_d, or None (all 1).
     """
 def run_trial(spec: EpsilonSpec, e0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"]) -> TrialOutcome:
     ...

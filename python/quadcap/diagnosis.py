@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.ndimage import median_filter
+from scipy.ndimage import maximum_filter1d, median_filter, minimum_filter1d
 from scipy.optimize import linprog
 
 from quadcap.config import EventRule
@@ -73,7 +73,10 @@ def outside_hover_model(
     """The stretches where the hover model does not hold, in time order: on the ground (the
     upward force exceeds the commanded thrust by `rule.ground_force` of the weight: the ground
     carries the vehicle), attitude beyond `rule.attitude_limit` (tumbling), free fall
-    (vertical acceleration below -`rule.free_fall` g), or near the ground (below
+    (vertical acceleration below -`rule.free_fall` g, with the force short of the commanded
+    thrust by `rule.ground_force` of the weight: an autopilot that cuts the thrust to brake a
+    climb falls as it asks and is not out of control), or
+    near the ground (below
     `rule.ground_effect` m above the ground level, the median height of the lowest stretch on
     the ground, where ground effect raises the thrust; no such test in a log that never sits on
     the ground). Stretches closer than `rule.regain` s merge: the vehicle counts as back under
@@ -85,7 +88,9 @@ def outside_hover_model(
     limit = np.radians(rule.attitude_limit)
     reasons = np.full(len(time), "", dtype=object)
     reasons[excess > rule.ground_force] = GROUND  # tilted thrust looks like ground: last word
-    reasons[a < -rule.free_fall * gravity] = FREE_FALL  # to the attitude
+    # falling, and by more than the commands explain (the mirror of the ground test)
+    falling = (a < -rule.free_fall * gravity) & (excess < -rule.ground_force)
+    reasons[falling] = FREE_FALL  # to the attitude
     reasons[(np.abs(x[:, 0]) > limit) | (np.abs(x[:, 1]) > limit)] = ATTITUDE
     grounded = runs(reasons == GROUND)
     if grounded:
@@ -303,6 +308,51 @@ def fault_events(
                 }
             )
     return sorted(events, key=lambda e: (e["onset"], e["rotor"]))
+
+
+SEGMENT_WALK = 1e-4  # of a rotor's walk between its change points: 1 % of its sd
+
+
+def change_walk(
+    time: np.ndarray,
+    events: list[dict[str, Any]],
+    valid: np.ndarray,
+    rule: EventRule,
+    f: np.ndarray,
+    k: np.ndarray,
+    rotor_walk: float,
+) -> np.ndarray:
+    """Per-row, per-rotor factors on the fault walk for the second smoothed pass
+    (docs/method.md §9.5; _core.run_replay's `walk`), from the first pass's events and health
+    k and the commands f (N x m):
+    - 1 for a rotor within rule.evidence / 2 s of its events' onsets and ends, and for every
+      rotor in the first rule.evidence s of each assessable stretch (where the filter
+      converges from d = 0);
+    - inside a rotor's event, what its commands ask for: the filter's d is the lost thrust
+      (1 - k) f_c, which moves as f_c moves even at a constant health, so the factor is the
+      squared change of (1 - k) f_c over rule.evidence s (the range of f_c there times the
+      loss) over the walk's variance in that time, rotor_walk (N^2 per row) times its rows;
+    - SEGMENT_WALK elsewhere, and at least that everywhere.
+    A rotor's health is then constant between its change points up to a slow walk, and only
+    the rotor that changes moves there, so that the smoother averages every level over its
+    segment instead of over the detection walk's second."""
+    n, m = f.shape
+    rows = max(1, int(round(rule.evidence / float(np.median(np.diff(time))))) if n > 1 else 1)
+    spread = maximum_filter1d(f, rows, axis=0) - minimum_filter1d(f, rows, axis=0)
+    loss = np.clip(1.0 - np.nan_to_num(k, nan=1.0), 0.0, 1.0)
+    follow = np.clip((loss * spread) ** 2 / (rotor_walk * rows), SEGMENT_WALK, 1.0)
+    walk = np.full((n, m), SEGMENT_WALK)
+    half = 0.5 * rule.evidence
+    for e in events:
+        j, end = e["rotor"] - 1, time[-1] if e["end"] is None else e["end"]
+        inside = (time >= e["onset"]) & (time <= end)
+        walk[inside, j] = follow[inside, j]
+        for t in (e["onset"], e["end"]):
+            if t is not None:
+                walk[(time >= t - half) & (time <= t + half), j] = 1.0
+    for a, _ in runs(valid):
+        walk[(time >= time[a]) & (time <= time[a] + rule.evidence)] = 1.0
+    return walk
 
 
 def measurement_noise(

@@ -139,18 +139,31 @@ def result_arrays(result: Any) -> dict[str, np.ndarray]:
 
 
 def _core_arrays(
-    p: Plan, flight: FlightLog, f: np.ndarray, rows: slice, smooth: bool
+    p: Plan,
+    flight: FlightLog,
+    f: np.ndarray,
+    rows: slice,
+    smooth: bool,
+    walk: np.ndarray | None = None,
 ) -> tuple[dict, float]:
     """The C++ assessment of one assessable stretch of the clock: the arrays by formats.replay
     key and the time (s from the stretch's start) at which the estimate failed, or NaN."""
     spec = build_spec(p, flight.dt)
     spec.smooth = smooth
-    result = interrupt.call(_core.run_replay, spec, flight.x[rows], f[rows], flight.reference[rows])
+    part = None if walk is None else np.ascontiguousarray(walk[rows])
+    result = interrupt.call(
+        _core.run_replay, spec, flight.x[rows], f[rows], flight.reference[rows], part
+    )
     return result_arrays(result), float(result.failure_time)
 
 
 def _assess_stretches(
-    p: Plan, flight: FlightLog, f: np.ndarray, valid: np.ndarray, smooth: bool = True
+    p: Plan,
+    flight: FlightLog,
+    f: np.ndarray,
+    valid: np.ndarray,
+    smooth: bool = True,
+    walk: np.ndarray | None = None,
 ) -> tuple[dict[str, np.ndarray], float | None]:
     """The core's arrays over the whole clock (NaN outside the assessable rows, which
     `valid` loses where a stretch is too short or its estimate failed) and the time the
@@ -162,7 +175,7 @@ def _assess_stretches(
         if b - a < ROWS_AT_LEAST:
             valid[a:b] = False
             continue
-        part, failed = _core_arrays(p, flight, f, slice(a, b), smooth)
+        part, failed = _core_arrays(p, flight, f, slice(a, b), smooth, walk)
         for key, values in part.items():
             if key not in arrays:
                 arrays[key] = np.full((n, *values.shape[1:]), np.nan)
@@ -198,6 +211,28 @@ def assess(p: Plan, flight: FlightLog, causal: bool = False) -> ReplayRun:
         common = diagnosis.common_thrust_scale(first[replay_format.ESTIMATE_K], valid, window)
         f = f * common[:, None]
     arrays, failure = _assess_stretches(p, flight, f, valid)
+    if arrays:
+        # the smoothed estimate again, with the fault walk only where the first one's events
+        # change
+        walk = diagnosis.change_walk(
+            flight.time,
+            diagnosis.fault_events(
+                flight.time,
+                arrays[replay_format.SMOOTHED_K],
+                arrays[replay_format.SMOOTHED_K_STD],
+                valid,
+                stretches,
+                rule,
+                centred=True,
+            ),
+            valid,
+            rule,
+            f,
+            arrays[replay_format.SMOOTHED_K],
+            _rotor_walk(p, flight.dt),
+        )
+        smoothed, _ = _assess_stretches(p, flight, f, valid.copy(), walk=walk)
+        arrays.update({k: v for k, v in smoothed.items() if k in SMOOTHED_SERIES})
     if not arrays:
         raise ConfigError(
             f"{flight.identity['file']}: no stretch of the flight window is inside the hover "
@@ -208,6 +243,13 @@ def assess(p: Plan, flight: FlightLog, causal: bool = False) -> ReplayRun:
     run.summary = summarise(run, valid, stretches, calibration, causal, failure)
     run.summary["measurement_noise"] = noise
     return run
+
+
+def _rotor_walk(p: Plan, dt: float) -> float:
+    """One rotor's share of the fault walk in its thrust, N^2 per row at the log's step: the
+    thrust channel's R_d over sum_i B_f[T, i]^2 (the packaged rule's f_h^2 dt)."""
+    bf = p.config.airframe.B_f
+    return float(per_step_tuning(p.config, dt)[1][0] / (bf[0] @ bf[0]))
 
 
 NOISE_PASSES = 3  # causal passes of covariance matching when R comes from the log
@@ -273,8 +315,9 @@ def summarise(
     i_min = int(np.nanargmin(p)) if np.isfinite(p).any() else 0
     lost = next((s for s in stretches if s.reason not in diagnosis.ON_GROUND and s.start > 0), None)
     last = stretches[-1] if stretches else None
-    on_ground = last is not None and last.reason in diagnosis.ON_GROUND
-    landed = last if on_ground and last.stop == len(time) and last.start > 0 else None
+    landed = None
+    if last is not None and last.reason in diagnosis.ON_GROUND:
+        landed = last if last.stop == len(time) and last.start > 0 else None
     return {
         "log": flight.identity,
         "airframe": run.plan.config.airframe.name,

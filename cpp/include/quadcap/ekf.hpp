@@ -33,6 +33,8 @@ public:
 
     // Prior (table 1, lines 1-2) with the commanded virtual control u_c held over the step.
     void predict(const Control& u_c);
+    // The same with the fault walk's per-step covariance q_d (4 x 4) instead of diag(R_d).
+    void predict(const Control& u_c, const Eigen::Matrix4d& q_d);
     // Posterior (lines 3-5) from a measurement of all eight states.
     void update(const Measurement& y);
 
@@ -46,6 +48,10 @@ public:
     // outputs may alias the inputs. For a smoother that revisits the filter's steps.
     void prior(const Augmented& x, const Covariance& p, const Control& u_c, Augmented& x_prior,
                Covariance& p_prior) const;
+    void prior(const Augmented& x, const Covariance& p, const Control& u_c,
+               const Eigen::Matrix4d& q_d, Augmented& x_prior, Covariance& p_prior) const;
+    // diag(R_d): the per-step covariance of the tuning's random walk of d.
+    Eigen::Matrix4d fault_walk() const { return q_diag_.tail<4>().asDiagonal(); }
     // The transition Jacobian F = I + dt G at (x, u_c), dense (predict() uses its sparsity).
     Covariance transition(const Augmented& x, const Control& u_c) const;
 

@@ -56,8 +56,15 @@ struct ReplayResult {
 // bring the attitude and body rates back to level, so that a climb or descent the autopilot
 // asked for is not counted as an error (a height loss shows in k_hat and rho_hat). The same
 // reference serves the causal and the smoothed P, each with its own estimate in the fallback.
+// walk: N x m factors on each rotor's share of the fault walk over step i (t_i to t_i+1), or 0
+// rows (all 1): a walk that moves only along the rotors whose health is expected to change
+// (docs/method.md §9.5). With G = (B_f B_f^T)^-1/2 B_f (so G G^T = I) and s the row's factors,
+// the step's walk covariance is R_d^1/2 G diag(s) G^T R_d^1/2, which is diag(R_d) for s = 1;
+// for the packaged R_d rule (a thrust walk q per rotor through diag(B_f B_f^T)) and a
+// symmetric airframe, rotor j alone walks along its own column: q b_j b_j^T.
 ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& measured,
                         const Eigen::Ref<const Series>& thrust,
-                        const Eigen::Ref<const Series>& reference = Series(0, 8));
+                        const Eigen::Ref<const Series>& reference = Series(0, 8),
+                        const Eigen::Ref<const Series>& walk = Series(0, 0));
 
 }  // namespace quadcap

@@ -15,6 +15,7 @@ struct FilterRecord {
     Augmented estimate = Augmented::Zero();      // posterior X_i|i at t_i
     Covariance covariance = Covariance::Zero();  // its covariance P_i|i
     Control command = Control::Zero();           // u_c = B_f f_c held from t_i to t_i+1
+    Eigen::Matrix4d fault_walk = Eigen::Matrix4d::Zero();  // q_d from t_i to t_i+1 (predict)
 };
 
 // Replaces each record's posterior by the smoothed estimate X_i|N and covariance P_i|N, from
