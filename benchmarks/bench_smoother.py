@@ -1,8 +1,8 @@
 """Cost of the fixed-interval smoother of `quadcap replay` on a 4-minute synthetic PX4 log
 (body rates at 250 Hz, 60,000 clock steps): the C++ replay with and without the backward
 pass, the backward pass against its NumPy port (tests/reference_replay.py: `rts`), target
->= 100x, and `quadcap replay` end to end with smoothing, target <= 1 s, as a ratio to the
-causal-only run.
+>= 100x, and `quadcap replay` end to end (read, align, the diagnosis with its three passes,
+write), target <= 1 s, as a ratio to one causal pass read to write.
 
     python benchmarks/bench_smoother.py [--minutes 4] [--repeats 3] [--baseline-steps 1500]
 
@@ -80,10 +80,14 @@ def main() -> None:
         f"({n} steps): {numpy_step / backward_step:.0f}x (target >= 100x)"
     )
     print(
-        f"end to end (read, align, assess, write): {e2e_smooth:.3f} s with smoothing "
-        f"(target <= 1 s), {e2e_causal:.3f} s causal only: {e2e_smooth / e2e_causal:.2f}x"
+        f"one C++ pass, read to write: {e2e_smooth:.3f} s with smoothing, {e2e_causal:.3f} s "
+        f"causal only: {e2e_smooth / e2e_causal:.2f}x"
     )
-    print(f"replay.replay + write_results as the tree has them: {e2e_tree:.3f} s")
+    print(
+        f"end to end as quadcap replay runs it (hover model, thrust scales, one causal and two "
+        f"smoothed passes, events, write): {e2e_tree:.3f} s (target <= 1 s), "
+        f"{e2e_tree / e2e_causal:.2f}x the causal-only pass"
+    )
 
 
 def write_arrays(out: Path, flight, config, result) -> None:

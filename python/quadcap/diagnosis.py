@@ -205,30 +205,34 @@ def _cusum_events(
     units (fault_events); `ok` False rows break the data: an event active there stays open
     with that row as its end."""
     n = len(time)
-    dt = np.diff(time, append=time[-1])
+    # Python floats in lists: the loop is sequential by nature, and indexing lists is several
+    # times faster than indexing NumPy arrays element by element
+    weight = (np.diff(time, append=time[-1]) / sigma).tolist()
+    losses, oks = loss.tolist(), ok.tolist()
     ref = 0.5 * rule.min_loss
     events: list[tuple[int, int, bool]] = []
     g, zero, onset, active, total, count = 0.0, 0, 0, False, 0.0, 0
     for i in range(n):
-        if not ok[i]:
+        if not oks[i]:
             if active:
                 events.append((onset, i, True))
             g, zero, active = 0.0, i + 1, False
             continue
+        li = losses[i]
         if active:
-            total, count = total + loss[i], count + 1
-            step = 0.5 * total / count - loss[i]  # evidence of a return below half the level
+            total, count = total + li, count + 1
+            step = 0.5 * total / count - li  # evidence of a return below half the level
         else:
-            step = loss[i] - ref  # evidence of a loss above min_loss / 2
-        g = max(0.0, g + step / sigma[i] * dt[i])
-        if g == 0.0:
-            zero = i + 1
+            step = li - ref  # evidence of a loss above min_loss / 2
+        g += step * weight[i]
+        if g <= 0.0:
+            g, zero = 0.0, i + 1
         elif g > rule.evidence:
             if active:
                 events.append((onset, zero, False))
             else:
                 onset = zero
-                total, count = float(np.sum(loss[onset : i + 1])), i + 1 - onset
+                total, count = sum(losses[onset : i + 1]), i + 1 - onset
             active, g, zero = not active, 0.0, i + 1
     if active:
         events.append((onset, n, True))
