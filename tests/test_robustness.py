@@ -983,6 +983,17 @@ def test_a_memory_limit_is_one_line(args, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_blas_under_a_memory_limit_completes_or_is_one_line(tmp_path):
+    """The hexacopter's fit under 500 MB of address space: OpenBLAS's thread pool used to retry
+    its allocations for minutes on the main thread (holding the GIL, so SIGTERM was ignored)
+    or end the process with its own message."""
+    proc = quadcap(["fit-rho", "hexa-pnpnpn", "--quiet"], tmp_path,
+                   preexec_fn=limited(**{"as": 500_000_000}))  # fmt: skip
+    if proc.returncode != 0:
+        one_line(proc, 1, "out of memory")
+    assert "OpenBLAS" not in proc.stderr, proc.stderr
+
+
 def test_the_enumeration_guard_sees_the_memory_limit(tmp_path):
     proc = quadcap(["fit-rho", "octo-scenario", "--steps", "8", "--quiet"], tmp_path,
                    preexec_fn=limited(**{"as": MEMORY}))  # fmt: skip

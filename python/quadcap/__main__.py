@@ -6,9 +6,15 @@ than a traceback or death by signal. Only the interpreter's own start-up, before
 runs, keeps the default handling.
 """
 
+import os
 import sys
 
-from quadcap import interrupt
+# One OpenBLAS thread (quadcap's heavy work is its C++ core; BLAS serves small fits): under a
+# memory limit OpenBLAS's thread pool retries its buffer allocations for minutes on the main
+# thread, holding the GIL, so that no signal handler can run (issue 18). Set before NumPy loads.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from quadcap import interrupt  # noqa: E402
 
 
 def run() -> None:

@@ -195,7 +195,10 @@ def call(
     # Waiting on an Event, not Thread.join: a join interrupted by KeyboardInterrupt marks a
     # running thread as stopped (CPython 3.11), and the interpreter would then exit while the
     # worker is still inside C++ (std::terminate when it asks for the GIL back).
-    threading.Thread(target=work, name="quadcap-core", daemon=True).start()
+    try:
+        threading.Thread(target=work, name="quadcap-core", daemon=True).start()
+    except RuntimeError as exc:  # "can't start new thread": a memory or process limit
+        raise MemoryError(f"cannot start a thread: {exc}") from None
     reported = 0
 
     def report() -> None:
