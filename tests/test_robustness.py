@@ -970,16 +970,18 @@ MEMORY = 1_500_000_000  # bytes of address space (the interpreter and libraries 
 
 
 @pytest.mark.parametrize(
-    "args",
+    "args, code, expect",
     [
-        ["fit-rho", "octo-scenario", "--steps", "8", "--allow-large", "--quiet"],
-        ["epsilon", "--trials", "10000000", "--rho", "0.5", "--quiet"],
+        (["fit-rho", "octo-scenario", "--steps", "8", "--allow-large", "--quiet"], 1, "memory"),
+        (["epsilon", "--trials", "10000000", "--rho", "0.5", "--quiet"], 2, "--trials"),
     ],
     ids=["fit-rho-bad-alloc", "epsilon-trials"],
 )
-def test_a_memory_limit_is_one_line(args, tmp_path):
+def test_a_memory_limit_is_one_line(args, code, expect, tmp_path):
+    """std::bad_alloc on the core's threads is "out of memory"; the epsilon trials' storage is
+    estimated against the limit and refused before the run."""
     proc = quadcap(args, tmp_path, preexec_fn=limited(**{"as": MEMORY}))
-    one_line(proc, 1, "out of memory")
+    one_line(proc, code, expect)
     assert list(tmp_path.iterdir()) == []
 
 

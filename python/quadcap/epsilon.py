@@ -41,11 +41,14 @@ from quadcap.cluster import CONNECT_TIMEOUT, cluster_threads, connect
 from quadcap.config import CONTROLLERS, MAX_RHO, Config, TrialSettings
 from quadcap.controller import lqr_gain, weights_or_default
 from quadcap.formats import epsilon as epsilon_format
-from quadcap.schema import SEED_LIMIT, ConfigError, check_number
+from quadcap.schema import SEED_LIMIT, ConfigError, check_number, memory_limit
 
 DEFAULT_TRIALS = TrialSettings.trials
 DEFAULT_CONFIDENCE = 0.95
 MAX_TRIALS = 10_000_000  # 1.4 GB of per-trial arrays, about 10 min on 2 cores
+# Peak bytes a trial keeps: its 17 doubles and 2 flags in the core's batch, their NumPy copy and
+# the joined chunks.
+TRIAL_BYTES = 3 * (17 * 8 + 2)
 MAX_WORKERS = 256  # local threads
 
 
@@ -303,6 +306,11 @@ def measure_epsilon(
     (default every core) and one C++ batch unless `chunk` is given; `scheduler` sends chunks
     (default: four per cluster thread) to a Dask cluster instead. Same seed, same numbers."""
     trials = int(check_number(trials, "--trials", integer=True, minimum=1, maximum=MAX_TRIALS))
+    if trials * TRIAL_BYTES > memory_limit() / 2:
+        raise ConfigError(
+            f"--trials: {trials:,} trials keep about {trials * TRIAL_BYTES / 1e9:.2g} GB of "
+            f"per-trial results, more than half the memory ({memory_limit() / 2e9:.2g} GB)"
+        )
     if seed is None:
         seed = secrets.randbelow(SEED_LIMIT)
     seed = int(check_number(seed, "--seed", integer=True, minimum=0, below=SEED_LIMIT))
