@@ -55,7 +55,8 @@ void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Contro
 }
 
 void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Control& u_c,
-                     const Eigen::Matrix4d& q_d, Augmented& x_prior, Covariance& p_prior) const {
+                     const Eigen::Matrix4d& q_d, Augmented& x_prior, Covariance& p_prior,
+                     Covariance* fp) const {
     const State x = x_in.head<8>();
     const Control u = u_c - x_in.tail<4>();  // u = u_c - d (paper eq. 13)
     const std::array<double, kJacobianNonzeros> g = jacobian_entries(body_, x, u);
@@ -64,7 +65,8 @@ void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Contro
     // sparse products work on contiguous columns.
     Covariance pg = Covariance::Zero();
     for (int n = 0; n < kJacobianNonzeros; ++n) pg.col(kPattern[n][0]) += g[n] * p_in.col(kPattern[n][1]);
-    const Covariance mm = p_in + dt_ * pg.transpose();
+    const Covariance mm = p_in + dt_ * pg.transpose();  // F P
+    if (fp != nullptr) *fp = mm;
     Covariance mg = Covariance::Zero();
     for (int n = 0; n < kJacobianNonzeros; ++n) mg.col(kPattern[n][0]) += g[n] * mm.col(kPattern[n][1]);
     p_prior = mm + dt_ * mg;
@@ -74,14 +76,6 @@ void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Contro
     const State dx = state_derivative(body_, x, u);
     x_prior = x_in;
     x_prior.head<8>() += dt_ * dx;
-}
-
-Covariance FaultEkf::transition(const Augmented& x, const Control& u_c) const {
-    const std::array<double, kJacobianNonzeros> g =
-        jacobian_entries(body_, x.head<8>(), u_c - x.tail<4>());
-    Covariance f = Covariance::Identity();
-    for (int n = 0; n < kJacobianNonzeros; ++n) f(kPattern[n][0], kPattern[n][1]) += dt_ * g[n];
-    return f;
 }
 
 void FaultEkf::predict(const Control& u_c) { prior(x_, p_, u_c, x_, p_); }
