@@ -9,6 +9,7 @@ import dataclasses
 import importlib.util
 import json
 import math
+import re
 import time
 
 import h5py
@@ -453,21 +454,69 @@ def test_cli_default_output_is_never_replaced(write_yaml, paper_data, tmp_path, 
     assert res.exit_code == 0, res.output
 
 
-def test_packaged_paper_config_epsilon_is_measured():
-    """paper.yaml's epsilon is what the command noted beside it gives (10,000 trials, ~1 s)."""
+PACKAGED_EPSILONS = (
+    "paper",
+    "paper-literal",
+    "hexa-scenario",
+    "octo-scenario",
+    "px4-quadx",
+    "rflymad-hil",
+)
+_NOTE = re.compile(
+    r"quadcap epsilon configs/(?P<name>[\w-]+)\.yaml --trials (?P<trials>\d+) --seed "
+    r"(?P<seed>\d+)\s+# (?P<successes>\d+) of (?P=trials) trials[^:]*: 95% Wilson interval "
+    r"\[(?P<low>[\d.]+), (?P<high>[\d.]+)\]"
+)
+
+
+def _epsilon_note(name):
+    """The measurement noted beside a packaged config's epsilon: its command, its count and
+    its interval."""
     from quadcap.schema import packaged_config
 
-    cfg = load_config(packaged_config("paper.yaml"))
-    text = packaged_config("paper.yaml").read_text()
-    assert "quadcap epsilon configs/paper.yaml --trials 10000 --seed 2014" in text
-    run = measure_epsilon(cfg, 10_000, 2014)
-    assert run.summary["epsilon"] == cfg.assessment.epsilon
+    text = packaged_config(name).read_text()
+    match = _NOTE.search(text)
+    assert match is not None and match["name"] == name, f"{name}: no epsilon note"
+    return load_config(packaged_config(name)), match
+
+
+@pytest.mark.parametrize("name", PACKAGED_EPSILONS)
+def test_packaged_epsilons_are_precise_and_noted_with_their_interval(name):
+    """Each packaged epsilon is the noted count over the noted trials, with the noted 95 %
+    Wilson interval, whose half-width is at most 0.002 (issue 19)."""
+    cfg, note = _epsilon_note(name)
+    trials, successes = int(note["trials"]), int(note["successes"])
+    assert cfg.assessment.epsilon == round(successes / trials, 4)
+    low, high = wilson_interval(successes, trials, 0.95)
+    assert (round(low, 4), round(high, 4)) == (float(note["low"]), float(note["high"]))
+    assert (high - low) / 2 <= 0.002
+    assert low <= cfg.assessment.epsilon <= high
+
+
+def test_packaged_epsilons_have_a_seed_per_airframe():
+    seeds = {}
+    for name in PACKAGED_EPSILONS:
+        cfg, note = _epsilon_note(name)
+        seeds.setdefault(int(note["seed"]), set()).add(cfg.airframe.name)
+    assert all(len(airframes) == 1 for airframes in seeds.values())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [n for n in PACKAGED_EPSILONS if n != "paper-literal"])
+def test_packaged_epsilons_reproduce_their_measurement(name):
+    """A fresh run of the noted command (about a minute each here) gives the noted count, so
+    the packaged value and its interval are what quadcap measures (paper-literal shares
+    paper's airframe, controller and seed)."""
+    cfg, note = _epsilon_note(name)
+    run = measure_epsilon(cfg, int(note["trials"]), int(note["seed"]))
+    assert run.summary["successes"] == int(note["successes"])
+    assert float(note["low"]) <= run.summary["epsilon"] <= float(note["high"])
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("name", "controller", "value"),
-    [("paper.yaml", "lqr", 0.5275), ("hexa-scenario.yaml", None, None)],
+    [("paper.yaml", "lqr", 0.5275)],
 )
 def test_packaged_epsilons_reproduce(name, controller, value):
     from quadcap.schema import packaged_config

@@ -377,8 +377,12 @@ def test_bad_windows(quad_step):
     rc = parse_config(data)
     with pytest.raises(ConfigError, match=r"--start: 30 s is not before --end \(25 s\)"):
         replay.replay(ulg, rc, start=30.0, end=25.0)
-    with pytest.raises(ConfigError, match=r"empty flight window"):
+    with pytest.raises(ConfigError, match=r"--start: 1000 s is at or after the log's end \(the"):
         replay.replay(ulg, rc, start=1000.0, end=1001.0)
+    with pytest.raises(ConfigError, match=r"--end: 5 s is at or before the log's start"):
+        replay.replay(ulg, rc, end=5.0)
+    with pytest.raises(ConfigError, match=r"empty flight window \(from 25\.000 s to 25\.001 s"):
+        replay.replay(ulg, rc, start=25.0, end=25.001)
 
 
 def test_never_airborne_is_an_empty_window(tmp_path):
@@ -541,7 +545,7 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(quad_step, tmp_path):
     for args, message in (
         ([str(tmp_path / "missing.ulg")], "missing.ulg: no such file or folder"),
         ([str(ulg), "--start", "30", "--end", "20"], "--start: 30 s is not before --end (20 s)"),
-        ([str(ulg), "--start", "500"], "empty flight window"),
+        ([str(ulg), "--start", "500"], "--start: 500 s is at or after the log's end"),
     ):
         out = tmp_path / "x.h5"
         result = _cli(["replay", *args, "--config", config, "-o", str(out)])

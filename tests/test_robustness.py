@@ -559,7 +559,7 @@ def cases() -> list[Case]:
             "plot-out-missing-dir",
             ("plot", "r.h5", "-o", "missing/r.png"),
             "-o/--output",
-            files={"r.h5": ""},
+            setup=write_hdf5("r.h5", "simulation"),  # a results file: input is checked first
         )
     )
     add(Case("plot-dpi", ("plot", "r.h5", "--dpi", "5"), "--dpi", files={"r.h5": ""}))

@@ -9,7 +9,6 @@ from __future__ import annotations
 import contextlib
 import json
 import secrets
-import shutil
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -27,16 +26,12 @@ from quadcap.config import (
     MEASURES,
     Config,
     TrialSettings,
-    load_config,
+    config_catalogue,
+    config_text,
+    named_config,
     reference_document,
 )
-from quadcap.schema import (
-    SEED_LIMIT,
-    ConfigError,
-    find_config,
-    packaged_config,
-    packaged_configs,
-)
+from quadcap.schema import SEED_LIMIT, ConfigError
 
 DEFAULT_CONFIG = "paper"
 FAILURES = ("none", "single", "double")
@@ -100,7 +95,7 @@ def config_argument(func: Any) -> Any:
 
 
 def read_config(config: str | None) -> Config:
-    return load_config(find_config(config or DEFAULT_CONFIG))
+    return named_config(config or DEFAULT_CONFIG)
 
 
 def output_path(output: str | None, default: str, force: bool, option: str = "-o/--output"):
@@ -117,6 +112,46 @@ def progress(label: str, length: int, quiet: bool) -> Iterator[Callable[[int], N
     hidden = quiet or not sys.stderr.isatty()
     with click.progressbar(length=length, label=label, file=sys.stderr, hidden=hidden) as bar:
         yield bar.update
+
+
+@contextlib.contextmanager
+def build_notices(quiet: bool) -> Iterator[None]:
+    """A rho_T enumeration (facet table) estimated longer than recovery.NOTICE_SECONDS states
+    its estimate on stderr before it starts (not with --quiet); on a terminal, one longer than
+    a second shows a bar against the estimated time, with its ETA."""
+    import time
+
+    from quadcap import recovery
+    from quadcap.recovery import duration_text
+
+    def start(est: Any, what: str) -> Callable[[bool], None] | None:
+        if quiet:
+            return None
+        if est.seconds >= recovery.NOTICE_SECONDS:
+            click.echo(
+                f"quadcap: {what} of rho_T with N = {est.steps}: about {est.rows:.3g} rows "
+                f"({est.bytes / 1e9:.2g} GB), about {duration_text(est.seconds)} (estimated; "
+                "a smaller N is faster, docs/config.md: What N costs)",
+                err=True,
+            )
+        if est.seconds < 1.0 or not sys.stderr.isatty():
+            return None
+        bar = click.progressbar(
+            length=1000, label=f"{what} (N = {est.steps}, estimated)", file=sys.stderr
+        )
+        bar.__enter__()
+        began = time.monotonic()
+
+        def tick(done: bool) -> None:
+            share = 1000 if done else min(999, int(1000 * (time.monotonic() - began) / est.seconds))
+            bar.update(share - bar.pos)
+            if done:
+                bar.__exit__(None, None, None)
+
+        return tick
+
+    with recovery.announce(start):
+        yield
 
 
 force_option = click.option("--force", is_flag=True, help="Replace an existing output file.")
@@ -153,20 +188,46 @@ def config_group() -> None:
 
 @config_group.command("list")
 def config_list() -> None:
-    """The packaged configs, with the first line of each."""
-    for name in packaged_configs():
-        text = packaged_config(name).read_text()
-        first = next(
-            (ln.lstrip("# ").strip() for ln in text.splitlines() if ln.startswith("#")), ""
-        )
-        click.echo(f"{name:<16} {first}")
+    """The packaged configs and the airframe presets, each with its first sentence."""
+    import textwrap
+
+    rows = config_catalogue()
+    for kind, title in (("config", "packaged configs"), ("preset", "airframe presets")):
+        click.echo(f"{title}:")
+        for name, what, sentence in rows:
+            if what == kind:
+                text = textwrap.fill(
+                    sentence,
+                    100,
+                    initial_indent=f"  {name:<15} ",
+                    subsequent_indent=" " * 18,
+                    break_on_hyphens=False,
+                    break_long_words=False,
+                )
+                click.echo(text)
 
 
 @config_group.command("show")
 @click.argument("name")
-def config_show(name: str) -> None:
-    """Print a packaged config."""
-    click.echo(packaged_config(name).read_text(), nl=False)
+@click.option(
+    "--figure",
+    metavar="FIG.png",
+    default=None,
+    help="Also draw the airframe from above (rotor numbers and turning senses) into FIG.png.",
+)
+@force_option
+def config_show(name: str, figure: str | None, force: bool) -> None:
+    """Print a packaged config, or an airframe preset's whole airframe."""
+    _, text = config_text(name)
+    if figure is not None:
+        out = output_path(figure, "", force, "--figure")
+        from quadcap.plotting import check_image_suffix, plot_airframe
+
+        check_image_suffix(out, "--figure")
+        plot_airframe(named_config(name).airframe, out)
+    click.echo(text, nl=False)
+    if figure is not None:
+        click.echo(f"wrote {out}")
 
 
 @config_group.command("copy")
@@ -174,13 +235,18 @@ def config_show(name: str) -> None:
 @click.argument("dest", required=False)
 @force_option
 def config_copy(name: str, dest: str | None, force: bool) -> None:
-    """Copy a packaged config to DEST (default: NAME.yaml in the working directory)."""
+    """Copy a packaged config (or an airframe preset written out) to DEST: a file, or a folder
+    ending in / (default: NAME.yaml in the working directory)."""
     from quadcap.formats.hdf5 import atomic_path
 
-    source = packaged_config(name)
-    out = output_path(dest, source.name, force, "DEST")
+    file_name, text = config_text(name)
+    if dest is not None and (dest.endswith(("/", "\\")) or Path(dest).is_dir()):
+        if not Path(dest).is_dir():
+            raise ConfigError(f"DEST: folder {dest} does not exist")
+        dest = str(Path(dest) / file_name)
+    out = output_path(dest, file_name, force, "DEST")
     with atomic_path(out) as tmp:
-        shutil.copyfile(source, tmp)
+        Path(tmp).write_text(text)
     click.echo(f"wrote {out}")
 
 
@@ -240,6 +306,15 @@ def acai(config: str | None, failures: str, give_up: tuple[str, ...], as_json: b
     help="HDF5 results file [default: <config name>.h5 in the working directory].",
 )
 @seed_option
+@click.option(
+    "--ulog",
+    "ulog_path",
+    metavar="FLIGHT.ulg",
+    default=None,
+    help="Also write the simulated flight as a PX4 log (ULog: PX4's topics, rates and frames, "
+    "motor commands as the config's log section reads them, each fault as a logged message); "
+    "`quadcap replay FLIGHT.ulg --config CONFIG` assesses it.",
+)
 @click.option("--report", "with_report", is_flag=True, help=REPORT_HELP)
 @force_option
 @quiet_option
@@ -248,6 +323,7 @@ def simulate(
     config: str | None,
     output: str | None,
     seed: int | None,
+    ulog_path: str | None,
     with_report: bool,
     force: bool,
     quiet: bool,
@@ -261,17 +337,29 @@ def simulate(
     k_hat RMS error and the crash time (if any). The seed is --seed, else sim.seed, else drawn.
     """
     cfg = read_config(config)
+    flight = None
+    if ulog_path is not None:
+        from quadcap.formats.ulog import check_path
+
+        check_path(ulog_path, "--ulog")
     out = output_path(output, f"{cfg.name}.h5", force)
+    if ulog_path is not None:
+        flight = output_path(ulog_path, "", force, "--ulog")
     page = (
         output_path(str(out.with_suffix(".html")), "", force, "--report") if with_report else None
     )
     from quadcap import scenario  # after the checks: bad input is refused without SciPy
 
+    with build_notices(quiet):  # the facet table, epsilon and the surrogate, before the steps
+        plan = scenario.plan(cfg)
     with progress("steps", cfg.sim.steps, quiet or as_json) as update:
-        run = scenario.simulate(cfg, seed, progress=update, output=out)
-    written = _write_report([out], page) if page is not None else []
+        run = scenario.simulate(plan, seed, progress=update, output=out)
+    written = [scenario.write_flight_log(run, flight, out)] if flight is not None else []
+    if page is not None:
+        written += _write_report([out], page)
     if as_json:
-        click.echo(json.dumps({**run.summary, "output": str(out)}))
+        extra = {"ulog": str(flight)} if flight is not None else {}
+        click.echo(json.dumps({**run.summary, "output": str(out), **extra}))
         return
     click.echo(scenario.format_summary(run.summary))
     for path in (out, *written):
@@ -293,9 +381,11 @@ def simulate(
 def plot(results: str, output: str | None, dpi: int, separate: bool, force: bool) -> None:
     """Plot RESULTS (from `quadcap simulate`): the paper's figures 3 and 4."""
     from quadcap.formats.hdf5 import together
-    from quadcap.plotting import figure_paths, plot_results
+    from quadcap.plotting import check_image_suffix, figure_paths, plot_results, results_kind
 
+    results_kind(results)  # input before output: RESULTS must be a results file
     out = Path(output) if output else Path(results).with_suffix(".png")
+    check_image_suffix(out, "-o/--output")
     for path in figure_paths(out, separate):
         output_path(str(path), path.name, force)
     with together():  # figures 3 and 4 appear together
@@ -399,7 +489,10 @@ def replay(
 
         page = report.beside(outputs, table)
         report.check_outputs(outputs, page, force)
-    with progress("logs", len(paths), quiet or as_json or len(paths) == 1) as update:
+    with (
+        build_notices(quiet),
+        progress("logs", len(paths), quiet or as_json or len(paths) == 1) as update,
+    ):
         rows = rp.replay_logs(
             paths, cfg, outputs, table, start, end, workers, scheduler, update, causal
         )
@@ -581,10 +674,16 @@ def fit_rho(
     # A scenario's table (its T and N) unless given: the octocopter scenario uses N = 4.
     horizon = cfg.assessment.horizon if horizon is None else horizon
     steps = cfg.assessment.steps if steps is None else steps
-    out = output_path(output, "", force) if output else None
-    png = output_path(plot_path, "", force, "--plot") if plot_path else None
     from quadcap import fitting
     from quadcap.formats.hdf5 import together
+
+    fitting.check_options(cfg.airframe, samples, horizon, steps, k_range, folds, grid_levels)
+    out = output_path(output, "", force) if output else None
+    png = output_path(plot_path, "", force, "--plot") if plot_path else None
+    if png is not None:
+        from quadcap.plotting import check_image_suffix
+
+        check_image_suffix(png, "--plot")
 
     if seed is None:
         seed = secrets.randbits(31)
@@ -595,7 +694,7 @@ def fit_rho(
         client = cluster.connect(scheduler)
         click.get_current_context().call_on_close(client.close)
         margins = cluster.ClusterMargins(client, cfg.airframe, measure, horizon, steps)
-    with progress("exact margins", samples, quiet or as_json) as update:
+    with build_notices(quiet), progress("exact margins", samples, quiet or as_json) as update:
         fr = fitting.fit_airframe(
             cfg.airframe,
             samples=samples,
@@ -769,14 +868,16 @@ def epsilon(
     """
     if workers is not None and scheduler is not None:
         raise ConfigError("--workers: local threads; with --scheduler the cluster's workers run")
+    from quadcap import epsilon as eps
+
     cfg = read_config(config)
+    eps.check_options(trials, chunk=chunk, rho=rho, tolerance=tolerance)  # input before output
     name = controller or cfg.controller.type
     out = output_path(output, f"{cfg.name}-epsilon-{name}.h5", force)
-    from quadcap import epsilon as eps
 
     if seed is None:
         seed = secrets.randbelow(SEED_LIMIT)
-    with progress("trials", trials, quiet or as_json) as update:
+    with build_notices(quiet), progress("trials", trials, quiet or as_json) as update:
         run = eps.measure_epsilon(
             cfg,
             trials,

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import copy
 import math
+import re
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,6 +23,7 @@ import yaml
 
 from quadcap.airframe import CHANNELS, STATES, Airframe, Rotor
 from quadcap.schema import (
+    CONFIG_SUFFIX,
     REQUIRED,
     SEED_LIMIT,
     ConfigError,
@@ -31,7 +34,10 @@ from quadcap.schema import (
     check_list,
     check_number,
     describe,
+    find_config,
     key_name,
+    packaged_config,
+    packaged_configs,
     plain,
     read_yaml,
     reference,
@@ -42,9 +48,19 @@ from quadcap.schema import (
 
 DEFAULT_HORIZON = 0.8  # s: T of rho_T, the horizon of the paper's epsilon check (section 6.2)
 DEFAULT_STEPS = 8  # N of rho_T: a power of two (nested refinements), within 1.5 % of N = 16
+# The default N by rotor count (up to m rotors: N), so that the hover model's facet table
+# builds within about 10 s on a 2-core machine; its cost grows about as N^6.5 for six rotors
+# and N^7.5 for eight (docs/config.md, "What N costs").
+STEPS_BY_ROTORS = ((6, DEFAULT_STEPS), (8, 4), (12, 3), (16, 2))
+STEPS_DEFAULT_TEXT = "8 up to 6 rotors, 4 for 7-8, 3 for 9-12, 2 for 13-16"
 MAX_HORIZON = 60.0  # s: the longest T of rho_T and of an epsilon trial
 MAX_ZOH_STEPS = 64  # the most zero-order-hold steps N of rho_T (beyond, hours even with pruning)
 MEASURES = ("recovery", "acai")
+
+
+def default_steps(rotors: int) -> int:
+    """The default N of rho_T for an airframe of `rotors` rotors (STEPS_BY_ROTORS)."""
+    return next((n for most, n in STEPS_BY_ROTORS if rotors <= most), STEPS_BY_ROTORS[-1][1])
 
 
 def measure_units(measure: str) -> str:
@@ -128,6 +144,21 @@ PRESETS: dict[str, dict[str, Any]] = {
         **_DU,
         "rotors": [{"angle": 120.0 * i, "spin": s} for i in range(3) for s in (1, -1)],
     },
+}
+# One sentence per preset for `quadcap config list` and docs/config.md.
+PRESET_NOTES = {
+    "paper": "The paper's quadrotor (Liu et al., CCC 2014): + layout, rotor 1 in front, k_mu = 1.",
+    "quad-plus": "A + quadrotor with the Du hexacopter's rotors: rotor 1 in front, then "
+    "clockwise seen from above.",
+    "quad-x": "An X quadrotor with the Du hexacopter's rotors: rotor 1 front right, then "
+    "clockwise seen from above (not PX4's motor order; see px4-quadx).",
+    "hexa-pnpnpn": "The Du hexacopter with alternating spins (PNPNPN), rotor 1 in front.",
+    "hexa-ppnnpn": "The Du hexacopter with the PPNNPN spin pattern, rotor 1 in front.",
+    "octo": "Eight of the Du hexacopter's rotors on a ring, alternating spins, rotor 1 in front.",
+    "coaxial-x8": "Four arms in an X, an upper and a lower rotor of opposite spin on each "
+    "(rotors 1 and 2 front right).",
+    "coaxial-y6": "Three arms, the first in front, two rotors of opposite spin on each "
+    "(rotors 1 and 2 in front).",
 }
 MAX_ROTORS = 16
 
@@ -235,6 +266,67 @@ def airframe_preset(name: str) -> Airframe:
     """One of the packaged airframes: paper, quad-plus, quad-x, hexa-pnpnpn, hexa-ppnnpn, octo,
     coaxial-x8, coaxial-y6."""
     return parse_airframe({"preset": name})
+
+
+def spin_name(spin: int) -> str:
+    """A rotor's turning sense seen from above: spin +1 (reactive yaw torque positive in body
+    FRD, nose right) is a rotor turning counter-clockwise."""
+    return "CCW" if spin > 0 else "CW"
+
+
+def rotor_position(angle: float) -> str:
+    """Where on the vehicle a rotor at `angle` (deg from forward towards right) sits."""
+    a = angle % 360.0
+    sides = {0.0: "front", 90.0: "right", 180.0: "rear", 270.0: "left"}
+    if a in sides:
+        return sides[a]
+    return ("front " if a < 90 or a > 270 else "rear ") + ("right" if a < 180 else "left")
+
+
+def _flow(value: Any) -> str:
+    """One YAML value on one line (flow style)."""
+    text = yaml.safe_dump(value, default_flow_style=True, width=1000, sort_keys=False)
+    return text.strip().removesuffix("...").strip()
+
+
+def preset_document(name: str) -> str:
+    """A preset written out as a config: its whole airframe, one rotor a line with its number,
+    position and turning sense (`quadcap config show NAME`)."""
+    if name not in PRESETS:
+        raise ConfigError(f"{name}: no such airframe preset (have: {', '.join(PRESETS)})")
+    data = PRESETS[name]
+    note = f"{PRESET_NOTES[name]} The airframe preset {name} (`airframe: {{preset: {name}}}`)."
+    lines = textwrap.wrap(note, 98, initial_indent="# ", subsequent_indent="# ")
+    lines.append("airframe:")
+    for key, value in data.items():
+        if key != "rotors":
+            lines.append(f"  {key}: {_flow(value)}")
+    lines.append("  rotors:              # angle: deg from forward towards right; spin +1: CCW")
+    for i, rotor in enumerate(data["rotors"], start=1):
+        item = f"    - {_flow({'angle': float(rotor['angle']), 'spin': rotor['spin']})}"
+        where = rotor_position(rotor["angle"])
+        lines.append(f"{item:<34}# rotor {i}, {where}, {spin_name(rotor['spin'])}")
+    return "\n".join(lines) + "\n"
+
+
+def preset_table() -> str:
+    """The Markdown table of the presets for docs/config.md."""
+    out = [
+        "| preset | rotors | angle (deg), spin per rotor 1, 2, ... | arm (m) | mass (kg) "
+        "| f_max (N) | figure |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name in PRESETS:
+        af = airframe_preset(name)
+        rotors = ", ".join(f"{r.angle:g} {spin_name(r.spin)}" for r in af.rotors)
+        arms = sorted({r.arm for r in af.rotors})
+        f_max = sorted({r.f_max for r in af.rotors})
+        out.append(
+            f"| `{name}` | {af.rotor_count} | {rotors} | {', '.join(f'{a:g}' for a in arms)} "
+            f"| {af.mass:g} | {', '.join(f'{f:g}' for f in f_max)} "
+            f"| [top view](presets/{name}.png) |"
+        )
+    return "\n".join(out) + "\n"
 
 
 # ---------------------------------------------------------------- controller
@@ -821,7 +913,14 @@ EPSILON_TRIALS = Table(
             "state norm",
             type_text="`recovery` or number",
         ),
-        Key("steps", "integer", DEFAULT_STEPS, "N of that rho_T", minimum=1, maximum=MAX_ZOH_STEPS),
+        Key(
+            "steps",
+            "integer",
+            Derived(STEPS_DEFAULT_TEXT),
+            "N of that rho_T",
+            minimum=1,
+            maximum=MAX_ZOH_STEPS,
+        ),
         Key(
             "tolerance",
             "number",
@@ -867,7 +966,7 @@ ASSESSMENT = Table(
         Key(
             "N",
             "integer",
-            DEFAULT_STEPS,
+            Derived(STEPS_DEFAULT_TEXT),
             "zero-order-hold steps of rho_T",
             minimum=1,
             maximum=MAX_ZOH_STEPS,
@@ -926,8 +1025,10 @@ def _rho_fit(v: Values, base: Path) -> RhoFit:
     return RhoFit(family, values, None)
 
 
-def parse_assessment(data: Any, base: Path) -> Assessment:
+def parse_assessment(data: Any, base: Path, rotors: int) -> Assessment:
+    """The `assessment` section; N and epsilon_trials.steps default by the rotor count."""
     v = ASSESSMENT.read(data, "assessment")
+    steps = default_steps(rotors)
     if v["epsilon"] is not None and v["epsilon_file"] is not None:
         raise ConfigError("assessment: give epsilon or epsilon_file, not both")
     eps_file = v["epsilon_file"]
@@ -938,7 +1039,7 @@ def parse_assessment(data: Any, base: Path) -> Assessment:
     trials = TrialSettings(
         t["horizon"],
         None if rho == "recovery" else rho,
-        int(t["steps"]),
+        steps if t["steps"] is None else int(t["steps"]),
         t["tolerance"],
         int(t["trials"]),
         int(t["seed"]),
@@ -946,7 +1047,7 @@ def parse_assessment(data: Any, base: Path) -> Assessment:
     return Assessment(
         measure=v["measure"],
         horizon=v["T"],
-        steps=int(v["N"]),
+        steps=steps if v["N"] is None else int(v["N"]),
         rho_fit=_rho_fit(v["rho_fit"], base),
         capability_from=v["capability_from"],
         epsilon=v["epsilon"],
@@ -1273,16 +1374,158 @@ faults:
     ramp: {start: 1.0, rate: 0.1, floor: 0.3}
 ```
 
-Packaged configs (`quadcap config list`, `quadcap config show NAME`, `quadcap config copy NAME`)
-can be named wherever a CONFIG is taken.
+Packaged configs and airframe presets (`quadcap config list`, `quadcap config show NAME`,
+`quadcap config copy NAME`) can be named wherever a CONFIG is taken: `quadcap acai octo` reads
+`airframe: {preset: octo}`. A file of that name in the working directory wins, then a packaged
+config, then a preset.
+"""
+PRESETS_INTRO = """## Airframe presets
 
-## Sections
+`airframe: {preset: NAME}` starts from one of these (`quadcap config show NAME` prints the whole
+airframe, `quadcap config show NAME --figure FIG.png` draws it). Rotors are numbered as listed:
+the angle is the arm's direction from body x (forward) towards y (right), so the numbers run
+clockwise seen from above; spin +1 (reactive yaw torque positive in body FRD) is a rotor turning
+counter-clockwise (CCW) seen from above. The figures are top views, forward up.
+
+**PX4's motor order is not a preset's.** `quad-x` numbers its rotors round the ring, 45, 135,
+225, 315 deg (front right, rear right, rear left, front left; rotor 1 CW). The packaged config
+`px4-quadx` follows PX4's Quad X motor order, 45, 225, 315, 135 deg (motor 1 front right CCW,
+2 rear left CCW, 3 front left CW, 4 rear right CW), so its rotor i is PX4's motor i and a log's
+output i-1 (`log.motors`). Start a PX4 airframe from `quadcap config copy px4-quadx`, not from
+`quad-x`. The coaxial presets put two rotors of opposite spin at one position (the model has
+no upper or lower: they coincide).
+
+"""
+
+
+# Facet-table builds measured on the project's 2-core machine, shared (load 1.8-3.5; best of
+# three where repeated): (rotors, N = 2, 3, 4, 6, 8) as "rows, time" ("" not measured).
+N_COST_ROWS = (
+    (
+        "4 (`quad-x`)",
+        "8 rows, < 0.01 s",
+        "12, < 0.01 s",
+        "16, < 0.01 s",
+        "24, < 0.01 s",
+        "32, 0.01 s",
+    ),
+    (
+        "6 (`hexa-pnpnpn`)",
+        "22, < 0.01 s",
+        "177, 0.01 s",
+        "1,196, 0.02 s",
+        "15,906, 0.7 s",
+        "88,792, 0.6 s",
+    ),
+    (
+        "8 (`octo`)",
+        "52, 0.01 s",
+        "3,318, 0.06 s",
+        "48,968, 0.3-0.5 s",
+        "1.36e6, 2.8-3.9 s",
+        "about 1.2e7 (5 GB), about 2 min (estimated)",
+    ),
+    ("8 (`coaxial-x8`)", "40, 0.1 s", "1,788, 0.07 s", "34,576, 0.2-0.7 s", "1.18e6, 5.4 s", ""),
+    ("10 (ring)", "84, 0.02 s", "21,636, 2.9 s", "4.9e5, 5.9 s", "", ""),
+    ("12 (ring)", "148, 0.08 s", "1.3e5, 2.4 s", "2.7e6, 28 s", "", ""),
+    ("16 (ring)", "324, 0.46 s", "1.5e6, 21 s", "", "", ""),
+)
+
+
+def n_cost_section() -> str:
+    """docs/config.md's "What N costs": the default N per rotor count and measured builds."""
+    rows = "\n".join("| " + " | ".join(row) + " |" for row in N_COST_ROWS)
+    return f"""## What N costs
+
+rho_T (`assessment.N`, `assessment.epsilon_trials.steps`) is built once per run as a facet
+table of the hover model (docs/method.md §4.3-4.4); its size and time grow steeply with N and
+the rotor count. The default N is chosen per airframe so that the table builds within about
+10 s: {STEPS_DEFAULT_TEXT}; the summary says which N a run used. Builds measured on this
+project's 2-core machine, shared (load 1.8-3.5), T = 0.8 s; the memory is about 0.4 kB a row:
+
+| rotors (preset) | N = 2 | N = 3 | N = 4 | N = 6 | N = 8 |
+| --- | --- | --- | --- | --- | --- |
+{rows}
+
+(octo at N = 7: 4.35e6 rows, 20.5 s.) Before a build the run estimates it from tables at a few
+smaller N and states the estimate on stderr when it is longer than 10 s (with a bar against
+the estimated time on a terminal); an estimate beyond half the memory or 5 min is refused,
+naming the key. `quadcap rho-convergence CONFIG` shows how rho_T changes with N.
 """
 
 
 def reference_document() -> str:
-    """docs/config.md: the intro and the table of every key of every section."""
-    return REFERENCE_INTRO + "\n" + reference(SECTIONS)
+    """docs/config.md: the intro, the airframe presets and the table of every key of every
+    section."""
+    return (
+        REFERENCE_INTRO
+        + "\n"
+        + PRESETS_INTRO
+        + preset_table()
+        + "\n"
+        + "\n"
+        + n_cost_section()
+        + "\n## Sections\n\n"
+        + reference(SECTIONS)
+    )
+
+
+def first_sentence(text: str) -> str:
+    """The first whole sentence of a text (a config's leading comment)."""
+    flat = " ".join(text.split())
+    match = re.match(r"(.+?[.!?])(\s|$)", flat)
+    return match.group(1) if match else flat
+
+
+def config_catalogue() -> list[tuple[str, str, str]]:
+    """(name, "config" or "preset", first sentence) of every packaged config, then of every
+    airframe preset that no packaged config shadows (`quadcap config list`)."""
+    out = []
+    configs = packaged_configs()
+    for name in configs:
+        lines = packaged_config(name).read_text().splitlines()
+        head = []
+        for line in lines:
+            if not line.startswith("#"):
+                break
+            head.append(line.lstrip("#").strip())
+        out.append((name, "config", first_sentence(" ".join(head))))
+    for name, note in PRESET_NOTES.items():
+        out.append((name, "preset", first_sentence(note)))
+    return out
+
+
+def config_text(name: str) -> tuple[str, str]:
+    """(file name, YAML text) of a packaged config or, when none has that name, of an airframe
+    preset written out (`quadcap config show` and `copy`)."""
+    stem = name.removesuffix(CONFIG_SUFFIX)
+    if stem not in packaged_configs() and stem in PRESETS:
+        return f"{stem}{CONFIG_SUFFIX}", preset_document(stem)
+    if stem not in packaged_configs():
+        raise ConfigError(f"{name}: no such packaged config or airframe preset ({_names()})")
+    path = packaged_config(stem)
+    return path.name, path.read_text()
+
+
+def _names() -> str:
+    return (
+        f"configs: {', '.join(packaged_configs())}; "
+        f"presets: {', '.join(p for p in PRESETS if p not in packaged_configs())}"
+    )
+
+
+def named_config(name: str) -> Config:
+    """CONFIG as the command line takes it: a YAML file, else a packaged config's name, else an
+    airframe preset's (the config `airframe: {preset: NAME}`, every other key at its default)."""
+    path = Path(name)
+    stem = name.removesuffix(CONFIG_SUFFIX)
+    if path.exists() or "/" in name or stem in packaged_configs():
+        return load_config(find_config(name))
+    if stem in PRESETS:
+        return parse_config({"airframe": {"preset": stem}}, source=stem)
+    raise ConfigError(
+        f"{name}: no such file, nor a packaged config or airframe preset ({_names()})"
+    )
 
 
 TOP_KEYS = (
@@ -1346,7 +1589,7 @@ def parse_config(
         truth_noise=parse_truth_noise(data.get("truth_noise")),
         estimator=parse_estimator(data.get("estimator"), airframe),
         faults=parse_faults(data.get("faults"), airframe.rotor_count),
-        assessment=parse_assessment(data.get("assessment"), folder),
+        assessment=parse_assessment(data.get("assessment"), folder, airframe.rotor_count),
         log=parse_log(data.get("log"), airframe.rotor_count),
         text=yaml.safe_dump(data, sort_keys=False),
         source=source,

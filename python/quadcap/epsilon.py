@@ -287,6 +287,40 @@ class EpsilonRun:
         return np.concatenate([getattr(c, name) for c in self.chunks])
 
 
+def check_options(
+    trials: Any,
+    *,
+    workers: Any = None,
+    scheduler: str | None = None,
+    chunk: Any = None,
+    rho: Any = None,
+    tolerance: Any = None,
+) -> tuple[int, int | None, int | None]:
+    """(trials, workers, chunk) checked, and the overrides' ranges: the command checks its input
+    with this before its output file and any work."""
+    trials = int(check_number(trials, "--trials", integer=True, minimum=1, maximum=MAX_TRIALS))
+    if trials * TRIAL_BYTES > memory_limit() / 2:
+        raise ConfigError(
+            f"--trials: {trials:,} trials keep about {trials * TRIAL_BYTES / 1e9:.2g} GB of "
+            f"per-trial results, more than half the memory ({memory_limit() / 2e9:.2g} GB)"
+        )
+    if workers is not None:
+        workers = int(
+            check_number(workers, "--workers", integer=True, minimum=1, maximum=MAX_WORKERS)
+        )
+        if scheduler is not None:
+            raise ConfigError(
+                "--workers: local threads; with a scheduler the cluster's workers run"
+            )
+    if chunk is not None:
+        chunk = int(check_number(chunk, "--chunk", integer=True, minimum=1))
+    if rho is not None:
+        check_number(rho, "--rho", positive=True, maximum=MAX_RHO)
+    if tolerance is not None:
+        check_number(tolerance, "--tolerance", positive=True, below=1.0)
+    return trials, workers, chunk
+
+
 def measure_epsilon(
     config: Config,
     trials: int = DEFAULT_TRIALS,
@@ -305,25 +339,12 @@ def measure_epsilon(
     """epsilon of the config's (or the given) controller. Local runs use `workers` threads
     (default every core) and one C++ batch unless `chunk` is given; `scheduler` sends chunks
     (default: four per cluster thread) to a Dask cluster instead. Same seed, same numbers."""
-    trials = int(check_number(trials, "--trials", integer=True, minimum=1, maximum=MAX_TRIALS))
-    if trials * TRIAL_BYTES > memory_limit() / 2:
-        raise ConfigError(
-            f"--trials: {trials:,} trials keep about {trials * TRIAL_BYTES / 1e9:.2g} GB of "
-            f"per-trial results, more than half the memory ({memory_limit() / 2e9:.2g} GB)"
-        )
+    trials, workers, chunk = check_options(
+        trials, workers=workers, scheduler=scheduler, chunk=chunk, rho=rho, tolerance=tolerance
+    )
     if seed is None:
         seed = secrets.randbelow(SEED_LIMIT)
     seed = int(check_number(seed, "--seed", integer=True, minimum=0, below=SEED_LIMIT))
-    if workers is not None:
-        workers = int(
-            check_number(workers, "--workers", integer=True, minimum=1, maximum=MAX_WORKERS)
-        )
-        if scheduler is not None:
-            raise ConfigError(
-                "--workers: local threads; with a scheduler the cluster's workers run"
-            )
-    if chunk is not None:
-        chunk = int(check_number(chunk, "--chunk", integer=True, minimum=1))
     if not 0.0 < confidence < 1.0:
         raise ConfigError(f"confidence: expected a number in (0, 1), got {confidence}")
     problem, rho_source, settings = trial_problem(

@@ -377,6 +377,25 @@ class FitRun:
     what: str  # the measure in words
 
 
+def check_options(
+    airframe: Airframe,
+    samples: int,
+    horizon: float,
+    steps: int,
+    k_range: tuple[float, float],
+    folds: int,
+    grid_levels: int | None,
+) -> tuple[float, int, tuple[float, float], int, int]:
+    """(horizon, steps, k_range, samples, grid levels) checked: the command checks its input
+    with this before its output files and any work."""
+    horizon = float(check_number(horizon, "--horizon", positive=True, maximum=MAX_HORIZON))
+    steps = int(check_number(steps, "--steps", integer=True, minimum=1, maximum=MAX_ZOH_STEPS))
+    k_range = check_k_range(k_range, "--k-range")
+    samples = check_sampling(samples, folds, ("--samples", "--folds"))
+    levels = resolve_grid_levels(airframe.rotor_count, grid_levels, "--grid-levels")
+    return horizon, steps, k_range, samples, levels
+
+
 def fit_airframe(
     airframe: Airframe,
     *,
@@ -395,11 +414,9 @@ def fit_airframe(
 ) -> FitRun:
     """Exact margins of random damage cases of the airframe and the fits (docs/method.md 6.1).
     `margins` replaces the local facet table's (a Dask cluster's, same numbers)."""
-    horizon = float(check_number(horizon, "--horizon", positive=True, maximum=MAX_HORIZON))
-    steps = int(check_number(steps, "--steps", integer=True, minimum=1, maximum=MAX_ZOH_STEPS))
-    k_range = check_k_range(k_range, "--k-range")
-    samples = check_sampling(samples, folds, ("--samples", "--folds"))
-    levels = resolve_grid_levels(airframe.rotor_count, grid_levels, "--grid-levels")
+    horizon, steps, k_range, samples, levels = check_options(
+        airframe, samples, horizon, steps, k_range, folds, grid_levels
+    )
     if measure == "recovery":
         table = recovery.recovery_table(
             airframe, horizon, steps, allow_large=allow_large, name="--steps"

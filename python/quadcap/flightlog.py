@@ -183,6 +183,17 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], bool]:
 
 def read_csv_folder(path: Path) -> RawLog:
     files = sorted(p for p in path.iterdir() if _CSV_NAME.match(p.name))
+    inner = sorted(
+        d.name
+        for d in path.iterdir()
+        if d.is_dir() and any(_CSV_NAME.match(q.name) for q in d.iterdir())
+    )
+    if not files and inner:
+        shown = " ".join(str(path / d) for d in inner[:3]) + (" ..." if len(inner) > 3 else "")
+        raise ConfigError(
+            f"{path}: a folder of {len(inner)} ulog2csv folders, not one log's; pass each "
+            f"folder (quadcap replay {shown} --config ...)"
+        )
     if not files:
         raise ConfigError(
             f"{path}: no ulog2csv files (<name>_<topic>_<instance>.csv) of the topics "
@@ -595,8 +606,15 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
         start = w0 if start is None else start
         end = w1 if end is None else end
     window_source = sources[0] if sources[0] == sources[1] else f"{sources[0]}, {sources[1]}"
-    first = max(start, t_att[0], t_rate[0], t_pos[0], t_cmd[0])
-    last = min(end, t_att[-1], t_rate[-1], t_pos[-1], t_cmd[-1])
+    log_first = max(t_att[0], t_rate[0], t_pos[0], t_cmd[0])
+    log_last = min(t_att[-1], t_rate[-1], t_pos[-1], t_cmd[-1])
+    span = f"the topics of {log.path} overlap from {log_first:.3f} s to {log_last:.3f} s"
+    if settings.start is not None and settings.start >= log_last:
+        raise ConfigError(f"--start: {settings.start:g} s is at or after the log's end ({span})")
+    if settings.end is not None and settings.end <= log_first:
+        raise ConfigError(f"--end: {settings.end:g} s is at or before the log's start ({span})")
+    first = max(start, log_first)
+    last = min(end, log_last)
     if not last - first >= dt:
         raise ConfigError(
             f"{log.path}: empty flight window (from {start:.3f} s to {end:.3f} s the topics "

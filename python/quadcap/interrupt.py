@@ -171,11 +171,16 @@ def ignore() -> None:
 
 
 def call(
-    func: Callable[..., T], *args: Any, progress: Callable[[int], None] | None = None, **kw: Any
+    func: Callable[..., T],
+    *args: Any,
+    progress: Callable[[int], None] | None = None,
+    on_poll: Callable[[], None] | None = None,
+    **kw: Any,
 ) -> T:
     """func(*args, **kw), interruptible; progress(n) is called with the units (trials, steps)
-    finished since the last call. Off the main thread (a Dask worker, a thread pool) signals
-    never arrive, and the call runs directly."""
+    finished since the last call, on_poll() every POLL seconds (a call that counts no units:
+    a progress bar against an estimated time). Off the main thread (a Dask worker, a thread
+    pool) signals never arrive, and the call runs directly."""
     if threading.current_thread() is not threading.main_thread():
         return func(*args, **kw)
     from quadcap import _core  # here: `quadcap --help` starts without the compiled core
@@ -207,6 +212,8 @@ def call(
         if progress is not None and done > reported:
             progress(done - reported)
             reported = done
+        if on_poll is not None:
+            on_poll()
 
     try:
         while not finished.wait(POLL):

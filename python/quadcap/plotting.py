@@ -278,6 +278,22 @@ def save_figure(fig: Any, path: str | Path, dpi: float) -> None:
         fig.savefig(tmp, dpi=dpi, format=path.suffix[1:].lower() or "png")
 
 
+# The formats matplotlib's Agg backend writes (the suffix of an image file chooses one).
+IMAGE_FORMATS = (
+    "png", "pdf", "svg", "svgz", "eps", "ps", "jpg", "jpeg", "tif", "tiff", "webp", "pgf",
+)  # fmt: skip
+
+
+def check_image_suffix(path: str | Path, option: str) -> None:
+    """ConfigError naming `option` when `path`'s suffix is not an image format (none: PNG)."""
+    suffix = Path(path).suffix[1:].lower()
+    if suffix and suffix not in IMAGE_FORMATS:
+        raise ConfigError(
+            f"{option}: {Path(path).name} is not an image file name (suffix .{suffix}; "
+            f"allowed: {', '.join('.' + f for f in IMAGE_FORMATS)})"
+        )
+
+
 def figure_paths(output: str | Path, separate: bool) -> list[Path]:
     """The files `plot_results` writes: `output`, or its -fig3 and -fig4 siblings."""
     output = Path(output)
@@ -501,3 +517,87 @@ def plot_fit(
         save_figure(fig, path, dpi)
     finally:
         plt.close(fig)
+
+
+# ---------------------------------------------------------------- airframe top views
+
+AIRFRAME_FIGSIZE = (4.2, 4.2)  # inches
+SPIN_COLOURS = {1: "tab:blue", -1: "tab:orange"}  # CCW, CW
+
+
+def airframe_signature(airframe: Any) -> str:
+    """What an airframe figure shows, as text (stored in the PNG's Description, so a test can
+    tell whether a committed figure is current): name, then angle, arm and spin per rotor."""
+    rotors = "; ".join(f"{r.angle:g} {r.arm:g} {r.spin:+d}" for r in airframe.rotors)
+    return f"quadcap airframe {airframe.name}: {rotors}"
+
+
+def plot_airframe(airframe: Any, output: str | Path, dpi: float = 100) -> Path:
+    """A top view of the airframe (forward up, right to the right): each rotor's number at its
+    position, its turning sense seen from above as colour and arrow; rotors that share a
+    position (coaxial) are listed together."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, FancyArrowPatch
+
+    from quadcap.config import spin_name
+
+    groups: dict[tuple[float, float], list[int]] = {}
+    for i, r in enumerate(airframe.rotors):
+        a = np.radians(r.angle)
+        key = (round(float(r.arm * np.sin(a)), 9), round(float(r.arm * np.cos(a)), 9))
+        groups.setdefault(key, []).append(i)
+    reach = max((r.arm for r in airframe.rotors), default=1.0) or 1.0
+    size = 0.28 * reach
+    fig, ax = plt.subplots(figsize=AIRFRAME_FIGSIZE, layout="constrained")
+    try:
+        for (x, y), members in groups.items():
+            ax.plot([0, x], [0, y], color="0.5", lw=3, zorder=1)
+            radius = size
+            for j, i in enumerate(members):
+                spin = airframe.rotors[i].spin
+                colour = SPIN_COLOURS[spin]
+                r_j = radius * (1.0 - 0.3 * j)
+                ax.add_patch(Circle((x, y), r_j, fill=False, color=colour, lw=1.5, zorder=2))
+                # an arrow along the top of the circle in the rotor's turning sense
+                sense = 1 if spin > 0 else -1  # CCW: leftwards over the top
+                top = (x, y + r_j)
+                ax.add_patch(
+                    FancyArrowPatch(
+                        (top[0] + 0.35 * r_j * sense, top[1]),
+                        (top[0] - 0.35 * r_j * sense, top[1]),
+                        arrowstyle="-|>",
+                        mutation_scale=10,
+                        color=colour,
+                        zorder=3,
+                    )
+                )
+            label = " / ".join(f"{i + 1} {spin_name(airframe.rotors[i].spin)}" for i in members)
+            ax.text(x, y, label, ha="center", va="center", fontsize=8, weight="bold", zorder=4)
+        ax.annotate(
+            "", xy=(0, 0.45 * reach), xytext=(0, 0), arrowprops={"arrowstyle": "->", "lw": 1.5}
+        )
+        ax.text(0, 0.5 * reach, "forward", ha="center", va="bottom", fontsize=7)
+        lim = 1.45 * reach
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(f"{airframe.name}: rotor number and turning sense seen from above", fontsize=8)
+        handles = [
+            plt.Line2D([], [], color=c, lw=1.5, label=f"spin {s:+d} ({spin_name(s)})")
+            for s, c in SPIN_COLOURS.items()
+        ]
+        ax.legend(handles=handles, loc="lower center", fontsize=7, ncol=2, frameon=False)
+        path = Path(output)
+        metadata = {"Description": airframe_signature(airframe), "Software": None}
+        _check_dpi(dpi)
+        fmt = path.suffix[1:].lower() or "png"
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=dpi, format=fmt, metadata=metadata if fmt == "png" else None)
+    finally:
+        plt.close(fig)
+    return path

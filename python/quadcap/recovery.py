@@ -12,10 +12,13 @@ function of rotor health k in [0, 1]^m; `table.margin(k)` then equals the direct
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import functools
 import math
 import os
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,6 +45,40 @@ TIME_LIMIT = 300.0
 # Calibration stops once two builds took >= 10 ms and the last this long, or after 0.5 s.
 _CALIBRATION_SECONDS = 0.1
 _CALIBRATION_STEPS = (1, 2, 3, 4, 5, 6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48)
+
+
+# A build estimated longer than this is stated before it starts (`announce`).
+NOTICE_SECONDS = 10.0
+# announce's callback: (estimate, what is built) -> tick or None; tick(False) is called about
+# every 50 ms while the enumeration runs, tick(True) once when it has ended.
+Announcer = Callable[["EnumerationEstimate", str], "Callable[[bool], None] | None"]
+_announcer: contextvars.ContextVar[Announcer | None] = contextvars.ContextVar(
+    "quadcap_recovery_announcer", default=None
+)
+
+
+@contextlib.contextmanager
+def announce(callback: Announcer) -> Iterator[None]:
+    """Inside the block, every enumeration that was estimated first (check_enumeration) calls
+    callback(estimate, what) before it starts; the function it returns (if any) is called about
+    every 50 ms while the enumeration runs and once more when it ends (the CLI draws a bar
+    against the estimated time)."""
+    token = _announcer.set(callback)
+    try:
+        yield
+    finally:
+        _announcer.reset(token)
+
+
+def _estimated_call(est: EnumerationEstimate | None, what: str, func: Any, *args: Any, **kw: Any):
+    callback = _announcer.get()
+    tick = callback(est, what) if callback is not None and est is not None else None
+    if tick is None:
+        return interrupt.call(func, *args, **kw)
+    try:
+        return interrupt.call(func, *args, on_poll=lambda: tick(False), **kw)
+    finally:
+        tick(True)
 
 
 @dataclass(frozen=True)
@@ -178,8 +215,8 @@ def check_enumeration(
             what = f"N = 1 .. {steps} at {runs} horizons take"
         raise ConfigError(
             f"{name}: {steps} steps give a facet table of about {est.rows:.3g} rows "
-            f"({est.bytes / 1e9:.3g} GB); {what} about {_duration(seconds)} on {cores} cores "
-            f"(limits {memory / 1e9:.3g} GB and {_duration(TIME_LIMIT)}, T = {horizon:g} s); "
+            f"({est.bytes / 1e9:.3g} GB); {what} about {duration_text(seconds)} on {cores} cores "
+            f"(limits {memory / 1e9:.3g} GB and {duration_text(TIME_LIMIT)}, T = {horizon:g} s); "
             f"use a smaller N{_override(name)}"
         )
     return est
@@ -192,7 +229,8 @@ def _override(name: str) -> str:
     return ", or pass allow_large=True to run it anyway" if name == "N" else ""
 
 
-def _duration(seconds: float) -> str:
+def duration_text(seconds: float) -> str:
+    """A duration for a message: seconds, minutes or hours."""
     if seconds < 120:
         return f"{seconds:.0f} s"
     if seconds < 7200:
@@ -228,12 +266,16 @@ def recovery_degree(
     a, b, bf = _matrix(A, "A", 2), _matrix(B, "B", 2), _matrix(B_f, "B_f", 2)
     g = _matrix(G, "G", 1)
     lo, hi = _bounds(f_min, "f_min"), _bounds(f_max, "f_max")
+    est = None
     if not allow_large and subset_count(a.shape[0], bf.shape[1], n) > SMALL_SUBSETS:
         # The shapes and values are checked (by the C++ core) before the estimate builds tables.
         _core.recovery_degree(a, b, bf, lo, hi, g, t, 1, threads=1)
         system = (a, b, bf, *_per_rotor(lo, hi, bf.shape[1]), g)
-        check_enumeration(system, t, n, allow_large, threads=threads)
-    return float(interrupt.call(_core.recovery_degree, a, b, bf, lo, hi, g, t, n, threads=threads))
+        est = check_enumeration(system, t, n, allow_large, threads=threads)
+    value = _estimated_call(
+        est, "rho_T", _core.recovery_degree, a, b, bf, lo, hi, g, t, n, threads=threads
+    )
+    return float(value)
 
 
 def _per_rotor(lo: Any, hi: Any, m: int) -> tuple[np.ndarray, np.ndarray]:
@@ -276,8 +318,10 @@ def recovery_table(
     allow_large."""
     t, n = _check_horizon(horizon, steps)
     system = recovery_system(airframe)
-    check_enumeration(system, t, n, allow_large, name, threads)
-    return interrupt.call(FacetTable.recovery, *system, t, n, threads=threads, max_rows=2**62)
+    est = check_enumeration(system, t, n, allow_large, name, threads)
+    return _estimated_call(
+        est, "facet table", FacetTable.recovery, *system, t, n, threads=threads, max_rows=2**62
+    )
 
 
 def acai_table(airframe: Airframe) -> Any:

@@ -19,7 +19,15 @@ import numpy as np
 
 from quadcap import _core, diagnosis, epsilon, fitting, interrupt, recovery
 from quadcap.airframe import Airframe
-from quadcap.config import DEFAULT_K_RANGE, SURROGATE, Config, Estimator, Fault, measure_units
+from quadcap.config import (
+    DEFAULT_K_RANGE,
+    SURROGATE,
+    Config,
+    Estimator,
+    Fault,
+    default_steps,
+    measure_units,
+)
 from quadcap.controller import lqr_gain, weights_or_default
 from quadcap.formats import epsilon as epsilon_format
 from quadcap.formats import fit as fit_format
@@ -29,6 +37,7 @@ from quadcap.schema import SEED_LIMIT, ConfigError
 # k_hat tracking is scored from this long after the fault onset (the filter's settling time).
 RMS_SETTLE = 0.5  # s
 ALTITUDE_ALARM = 1.0  # m, the altitude error the summary times
+TRANSIENT_HOLD = 0.1  # s: P above 0 this long ends the initial transient
 ISOLATION_WINDOW = 0.5  # s, the run's last stretch that names the faulty rotors
 ISOLATION_Z = 3.0  # d_hat may differ from an explanation by this many of its standard deviations
 # Steps a run streaming to its file holds in memory at a time (about 0.4 kB each).
@@ -141,7 +150,19 @@ def plan(config: Config) -> Plan:
     m = config.airframe.rotor_count
     if not 4 <= m <= 16:
         raise ConfigError(f"airframe.rotors: the scenario needs 4 to 16 rotors, got {m}")
-    # The table first: one too large for memory or time is refused before any other work.
+    # Every enumeration the run needs is estimated before any is built, so that one too large
+    # for memory or time is refused before any other work: the trials' rho_T when epsilon is
+    # measured, then the table (which is built here).
+    a = config.assessment
+    if a.epsilon is None and a.epsilon_file is None and a.trials.rho is None:
+        t = a.trials
+        recovery.check_enumeration(
+            recovery.recovery_system(config.airframe),
+            t.horizon,
+            t.steps,
+            False,
+            "assessment.epsilon_trials.steps",
+        )
     exact_margin_table(config)
     value, source = resolve_epsilon(config)
     return Plan(config, resolve_fit(config), value, source)
@@ -303,10 +324,16 @@ class Summary:
         self.plan, self.seed = p, seed
         self.onset = p.config.onset
         self.p_zero: float | None = None
+        # The initial transient: P = 0 from t = 0 (the initial state's error, e.g. the default
+        # 0.5 rad tilt) until it first rises above 0. None: undecided yet (no row seen, or P
+        # still 0 since the start); False: P > 0 at the start; else its end.
+        self.transient: float | bool | None = None
+        self.rise: float | None = None  # P rose above 0 here and has stayed above since
         self.alt_time: float | None = None
         self.squares = np.zeros(p.config.airframe.rotor_count)  # squared k_hat errors, window
         self.count = 0
         self.last: Any = None  # the latest stretch: its end time and the run's crash
+        self.last_time: float | None = None  # the end of the stretches seen
         self.tail: tuple[np.ndarray, ...] = ()  # (time, d_hat, f_c) of the last window
 
     def window_end(self) -> float | None:
@@ -329,9 +356,16 @@ class Summary:
         )
         keep = tail[0] >= time[-1] - ISOLATION_WINDOW
         self.tail = tuple(a[keep] for a in tail)
-        start = onset if onset is not None else 0.0
-        if self.p_zero is None:
-            self.p_zero = first_time(time, (time >= start) & (np.asarray(r.capability) <= 0.0))
+        capability = np.asarray(r.capability)
+        if self.transient is None:
+            if self.last_time is None and capability[0] > 0.0:
+                self.transient = False
+            else:
+                self._find_transient_end(time, capability)
+        self.last_time = float(time[-1])
+        if self.p_zero is None and self.transient is not None:
+            start = max(onset if onset is not None else 0.0, float(self.transient))
+            self.p_zero = first_time(time, (time >= start) & (capability <= 0.0))
         if self.alt_time is None:
             alt_err = np.abs(np.asarray(r.x)[:, 3] - c.controller.h_ref)
             self.alt_time = first_time(time, alt_err > ALTITUDE_ALARM)
@@ -362,6 +396,8 @@ class Summary:
             "epsilon_source": self.plan.epsilon_source,
             "fault_onset": onset,
             "p_zero_time": p_zero,
+            "initial_transient": self.initial_transient(),
+            "rho_T": self.rho_settings(),
             "altitude_error_time": self.alt_time,
             "lead_time": lead,
             "k_hat_rms": rms,
@@ -370,6 +406,52 @@ class Summary:
             "crash_reason": r.crash_reason or None,
             "faulty_rotors": self.faulty_rotors(),
         }
+
+    def _find_transient_end(self, time: np.ndarray, capability: np.ndarray) -> None:
+        """The initial transient ends when P rises above 0 and stays there TRANSIENT_HOLD s
+        (P flickers about 0 as the error crosses the ball's edge); `rise` carries a rise over
+        from one stretch to the next."""
+        above = capability > 0.0
+        i, n = 0, len(above)
+        while i < n:
+            if self.rise is None:
+                ups = np.flatnonzero(above[i:])
+                if not ups.size:
+                    return
+                i += int(ups[0])
+                self.rise = float(time[i])
+            downs = np.flatnonzero(~above[i:])
+            if not downs.size:
+                if time[-1] - self.rise >= TRANSIENT_HOLD:
+                    self.transient = self.rise
+                return
+            k = i + int(downs[0])
+            if time[k] - self.rise >= TRANSIENT_HOLD:
+                self.transient = self.rise
+                return
+            self.rise, i = None, k
+
+    def initial_transient(self) -> dict[str, Any] | None:
+        """P = 0 from the start (the initial state's error): its end (None: it lasted the whole
+        run) and whether the fault came during it; None when P > 0 at the start."""
+        if self.transient is False or self.last is None:
+            return None
+        end = self.rise if self.transient is None else float(self.transient)
+        onset = self.onset
+        return {
+            "p_zero_until": end,
+            "fault_during": onset is not None and (end is None or onset < end),
+        }
+
+    def rho_settings(self) -> dict[str, Any]:
+        """Which rho_hat the run used: the measure, and T and N of rho_T (N from the config,
+        or the default for the rotor count)."""
+        c = self.plan.config
+        a = c.assessment
+        if a.measure == "acai":
+            return {"measure": "acai"}
+        default = default_steps(c.airframe.rotor_count)
+        return {"measure": "recovery", "T": a.horizon, "N": a.steps, "N_default": default}
 
     def faulty_rotors(self) -> list[list[int]]:
         """The sparsest explanations of the last window's d_hat, 1-based ([[]]: healthy)."""
@@ -411,9 +493,10 @@ def format_summary(summary: dict[str, Any]) -> str:
             faulty += " (the data cannot tell these apart)"
     lines = [
         f"{summary['airframe']}: {summary['duration']:.3f} s simulated, seed {summary['seed']}",
+        f"  rho_hat                 {_rho_text(summary.get('rho_T'))}",
         f"  epsilon                 {summary['epsilon']:.4f} ({summary['epsilon_source']})",
         f"  fault onset             {t(summary['fault_onset'])}",
-        f"  P first reaches 0       {t(summary['p_zero_time'])}",
+        *_p_zero_lines(summary, t),
         f"  altitude error > 1 m    {t(summary['altitude_error_time'])}",
         f"  lead time               {'n/a' if lead is None else f'{lead:.3f} s'}",
         f"  k_hat RMS error         {rms_text}",
@@ -421,6 +504,42 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"  faulty rotors at end    {faulty}",
     ]
     return "\n".join(lines)
+
+
+def _rho_text(rho: dict[str, Any] | None) -> str:
+    if rho is None:
+        return "n/a"
+    if rho["measure"] == "acai":
+        return "ACAI (exact, from the facet table)"
+    how = (
+        "the default for this rotor count"
+        if rho["N"] == rho["N_default"]
+        else f"assessment.N; the default here is {rho['N_default']}"
+    )
+    return f"rho_T, T = {rho['T']:g} s, N = {rho['N']} ({how})"
+
+
+def _p_zero_lines(summary: dict[str, Any], t: Callable[[float | None], str]) -> list[str]:
+    """P = 0 in the initial transient (the initial state's error) apart from P = 0 after the
+    fault, saying which is which."""
+    lines = []
+    transient = summary.get("initial_transient")
+    if transient is not None:
+        end = transient["p_zero_until"]
+        until = "the end of the run" if end is None else f"{end:.3f} s"
+        note = "the fault came during it" if transient["fault_during"] else "before any fault"
+        lines.append(
+            f"  P = 0 at the start      until {until} (initial transient from "
+            f"sim.initial_state, {note})"
+        )
+    p_zero = summary["p_zero_time"]
+    after = "after the initial transient" if transient is not None else ""
+    if summary["fault_onset"] is None:
+        what = "no fault" + (f"; {after}" if after else "")
+    else:
+        what = "after the fault onset" + (f" and {after}" if after else "")
+    lines.append(f"  P first reaches 0       {t(p_zero)} ({what})")
+    return lines
 
 
 def assessment_attrs(p: Plan) -> dict[str, Any]:
@@ -456,6 +575,29 @@ def file_for(p: Plan, seed: int, path: str | Path) -> Iterator[simulation_format
         seed=seed,
     ) as writer:
         yield writer
+
+
+def write_flight_log(run: Run, path: str | Path, results: str | Path | None = None) -> Path:
+    """The simulated flight as a PX4 ULog file (quadcap.formats.ulog), from the run in memory
+    or, when it streamed, from its results file; the logged values' noise is drawn from the
+    run's seed. Written atomically."""
+    from quadcap.formats import ulog
+    from quadcap.formats.hdf5 import atomic_path
+
+    if run.result is not None:
+        r = run.result
+        time, x, f_c = np.asarray(r.time), np.asarray(r.x), np.asarray(r.f_c)
+    else:
+        if results is None:
+            raise ValueError("write_flight_log: the run streamed to a file; pass it as results")
+        stored = simulation_format.read(results)
+        time = stored.time
+        x = stored.arrays[simulation_format.TRUTH_X]
+        f_c = stored.arrays[simulation_format.COMMAND_F]
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        ulog.write_flight(tmp, time, x, f_c, run.config, run.seed)
+    return path
 
 
 def write_results(run: Run, path: str | Path) -> None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -292,6 +293,8 @@ class Key:
             return "none"
         if self.kind == "table":
             return "(see below)"
+        if isinstance(self.default, bool):
+            return "true" if self.default else "false"  # as YAML writes it
         if isinstance(self.default, np.ndarray):
             return str(self.default.tolist())
         return f"`{self.default}`" if isinstance(self.default, str) else str(self.default)
@@ -354,6 +357,11 @@ class Table:
         return Values(path, values, frozenset(k for k in data if data[k] is not None))
 
 
+def table_cell(text: str) -> str:
+    """A Markdown table cell: a `|` not already escaped would end the cell."""
+    return re.sub(r"(?<!\\)\|", r"\\|", text)
+
+
 def reference(tables: Sequence[tuple[str, Table]]) -> str:
     """The Markdown config reference of `tables` ((path, table) pairs, nested ones included)."""
     out: list[str] = []
@@ -365,10 +373,8 @@ def reference(tables: Sequence[tuple[str, Table]]) -> str:
         out.append("| --- | --- | --- | --- | --- | --- |")
         nested = []
         for k in table.keys:
-            out.append(
-                f"| `{k.name}` | {k.describe_type()} | {k.unit} | {k.describe_default()} | "
-                f"{k.describe_range()} | {k.doc} |"
-            )
+            cells = (k.describe_type(), k.unit, k.describe_default(), k.describe_range(), k.doc)
+            out.append(f"| `{k.name}` | " + " | ".join(map(table_cell, cells)) + " |")
             if k.table is not None:
                 nested.append((f"{path}.{k.name}", k.table))
         out.append("")

@@ -57,7 +57,6 @@ assessment:
   capability_from: exact
   # Controller coefficient epsilon of this PD (docs/method.md §6.2; defaults as in configs/paper.yaml:
   # rho_T = 1.546 at T = 0.8 s, N = 8; success within 0.1 rho), measured by
-  #   quadcap epsilon configs/hexa-scenario.yaml --trials 10000 --seed 2014
-  # 3984 of 10000 trials: 95% Wilson interval [0.389, 0.408] (re-measured with rho_T in the loop:
-  # the trials do not depend on the loop's margin, so the value is unchanged).
-  epsilon: 0.3984
+  #   quadcap epsilon configs/hexa-scenario.yaml --trials 250000 --seed 190102
+  # 102409 of 250000 trials (30 crashed): 95% Wilson interval [0.4077, 0.4116] (half-width <= 0.002).
+  epsilon: 0.4096

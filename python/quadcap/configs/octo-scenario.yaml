@@ -46,6 +46,6 @@ assessment:
   capability_from: exact
   epsilon_trials: {steps: 4}   # the trials' ball radius: rho_T of the healthy octocopter at N = 4
   # Controller coefficient epsilon of this PD (docs/method.md §6.2), measured by
-  #   quadcap epsilon configs/octo-scenario.yaml --trials 10000 --seed 2014
-  # 3991 of 10000 trials (8 crashed), rho_T = 1.717: 95% Wilson interval [0.390, 0.409].
-  epsilon: 0.3991
+  #   quadcap epsilon configs/octo-scenario.yaml --trials 250000 --seed 190103
+  # 102486 of 250000 trials (236 crashed): 95% Wilson interval [0.4080, 0.4119] (half-width <= 0.002).
+  epsilon: 0.4099

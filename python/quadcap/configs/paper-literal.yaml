@@ -73,6 +73,6 @@ assessment:
   # Controller coefficient epsilon (paper eqs. 19, 28; docs/method.md §6.2): the airframe and PD of
   # configs/paper.yaml (the Monte Carlo is noise-free, so the filter tuning does not enter),
   # measured by
-  #   quadcap epsilon configs/paper-literal.yaml --trials 10000 --seed 2014
-  # 3976 of 10000 trials: 95% Wilson interval [0.388, 0.407].
-  epsilon: 0.3976
+  #   quadcap epsilon configs/paper-literal.yaml --trials 250000 --seed 190101
+  # 102018 of 250000 trials: 95% Wilson interval [0.4061, 0.4100] (half-width <= 0.002).
+  epsilon: 0.4081

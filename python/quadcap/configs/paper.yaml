@@ -74,11 +74,12 @@ assessment:
     coefficients: [1.8631326681745852, 1.4078708809267262, -1.9768079693806904, 1.1353437950181022]
   capability_from: exact   # P uses the exact margin of k_hat; the fit is recorded alongside
   # Controller coefficient epsilon (paper eqs. 19, 28; docs/method.md §6.2) of the PD above, measured by
-  #   quadcap epsilon configs/paper.yaml --trials 10000 --seed 2014
-  # 3976 of 10000 trials back within 0.1 rho after 0.8 s: 95% Wilson interval [0.388, 0.407].
-  # (The LQR above: 0.5275 [0.518, 0.537], same command with --controller lqr.) Or read it from
-  # a results file: `epsilon_file: paper-epsilon-pd.h5` instead of `epsilon`.
-  epsilon: 0.3976
+  #   quadcap epsilon configs/paper.yaml --trials 250000 --seed 190101
+  # 102018 of 250000 trials: 95% Wilson interval [0.4061, 0.4100] (half-width <= 0.002).
+  # (Successes: back within 0.1 rho after 0.8 s. The LQR above: 0.5275 [0.518, 0.537] with
+  # --controller lqr, 10000 trials, seed 2014.) Or read it from a results file:
+  # `epsilon_file: paper-epsilon-pd.h5` instead of `epsilon`.
+  epsilon: 0.4081
   epsilon_trials:      # the Monte Carlo of quadcap epsilon (these are the defaults)
     horizon: 0.8       # s, closed-loop time per trial (at sim.dt)
     rho: recovery      # ball radius: rho_T of the healthy airframe (T = horizon, N = steps), or a number

@@ -67,7 +67,9 @@ assessment:
     family: double_exponential
     coefficients: [0.682618474245975, 0.397214951582482, 0.6245196564925035, -18.714659744009875]
   capability_from: exact
-  # quadcap epsilon configs/px4-quadx.yaml --trials 10000 --seed 2022: 5494 of 10000 trials,
-  # 95% Wilson interval [0.540, 0.559]. It rates the PD above on this airframe, not PX4's own
-  # controller, whose epsilon a log cannot give.
-  epsilon: 0.5494
+  # Controller coefficient epsilon of the PD above (docs/method.md §6.2), measured by
+  #   quadcap epsilon configs/px4-quadx.yaml --trials 250000 --seed 190104
+  # 137452 of 250000 trials: 95% Wilson interval [0.5479, 0.5518] (half-width <= 0.002).
+  # It rates the PD above on this airframe, not PX4's own controller, whose epsilon a log
+  # cannot give.
+  epsilon: 0.5498

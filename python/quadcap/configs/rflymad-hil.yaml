@@ -74,7 +74,9 @@ assessment:
   rho_fit:             # quadcap fit-rho configs/rflymad-hil.yaml --seed 1 (R^2 = 0.61, held-out
     family: quadratic  # 0.60: the best held-out of the paper's three families)
     coefficients: [0.1483369564668799, -0.01878116220089967, 1.0069434554410948]
-  # quadcap epsilon configs/rflymad-hil.yaml --trials 10000 --seed 2014: 4852 of 10000 trials,
-  # 95% Wilson interval [0.475, 0.495]. It rates the PD above on this airframe, not PX4's own
-  # controller, whose epsilon a log cannot give.
-  epsilon: 0.4852
+  # Controller coefficient epsilon of the PD above (docs/method.md §6.2), measured by
+  #   quadcap epsilon configs/rflymad-hil.yaml --trials 250000 --seed 190105
+  # 123340 of 250000 trials: 95% Wilson interval [0.4914, 0.4953] (half-width <= 0.002).
+  # It rates the PD above on this airframe, not PX4's own controller, whose epsilon a log
+  # cannot give.
+  epsilon: 0.4934

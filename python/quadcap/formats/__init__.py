@@ -9,4 +9,5 @@
 | fit           | `fit`           | `quadcap fit-rho`           |
 | replay        | `replay`        | `quadcap replay`            |
 | CSV series    | `series_csv`    | `quadcap export`            |
+| PX4 ULog      | `ulog`          | `quadcap simulate --ulog`   |
 """
