@@ -142,6 +142,10 @@ def test_cusum_events_onset_end_level_against_the_construction():
     first, second = events
     assert first["onset"] == pytest.approx(10.0, abs=0.05)
     assert first["end"] == pytest.approx(20.0, abs=0.05)
+    # raised once evidence (1 s) of (loss - min_loss / 2) / sigma has built up: about
+    # 1 s x 0.04 / 0.45 after the onset, sigma = sqrt(0.02^2 + s^2) with s the scatter
+    assert first["onset"] < first["detected"] < first["onset"] + 0.2
+    assert first["end"] < first["end_detected"] < first["end"] + 0.3
     assert first["health"] == pytest.approx(0.4, abs=0.02)
     assert first["health_low"] < 0.4 < first["health_high"]
     assert second["onset"] == pytest.approx(30.0, abs=0.02) and second["end"] is None

@@ -200,22 +200,23 @@ def healthy_scatter(k: np.ndarray, valid: np.ndarray) -> float:
 
 def _cusum_events(
     time: np.ndarray, loss: np.ndarray, sigma: np.ndarray, ok: np.ndarray, rule: EventRule
-) -> list[tuple[int, int, bool]]:
-    """(onset row, end row, still active) of one rotor's events by a two-sided CUSUM in time
-    units (fault_events); `ok` False rows break the data: an event active there stays open
-    with that row as its end."""
+) -> list[tuple[int, int, bool, int, int | None]]:
+    """(onset row, end row, still active, row the onset was detected at, row the end was
+    detected at or None) of one rotor's events by a two-sided CUSUM in time units
+    (fault_events); `ok` False rows break the data: an event active there stays open with
+    that row as its end."""
     n = len(time)
     # Python floats in lists: the loop is sequential by nature, and indexing lists is several
     # times faster than indexing NumPy arrays element by element
     weight = (np.diff(time, append=time[-1]) / sigma).tolist()
     losses, oks = loss.tolist(), ok.tolist()
     ref = 0.5 * rule.min_loss
-    events: list[tuple[int, int, bool]] = []
-    g, zero, onset, active, total, count = 0.0, 0, 0, False, 0.0, 0
+    events: list[tuple[int, int, bool, int, int | None]] = []
+    g, zero, onset, active, total, count, alarm = 0.0, 0, 0, False, 0.0, 0, 0
     for i in range(n):
         if not oks[i]:
             if active:
-                events.append((onset, i, True))
+                events.append((onset, i, True, alarm, None))
             g, zero, active = 0.0, i + 1, False
             continue
         li = losses[i]
@@ -229,13 +230,13 @@ def _cusum_events(
             g, zero = 0.0, i + 1
         elif g > rule.evidence:
             if active:
-                events.append((onset, zero, False))
+                events.append((onset, zero, False, alarm, i))
             else:
-                onset = zero
+                onset, alarm = zero, i
                 total, count = sum(losses[onset : i + 1]), i + 1 - onset
             active, g, zero = not active, 0.0, i + 1
     if active:
-        events.append((onset, n, True))
+        events.append((onset, n, True, alarm, None))
     return events
 
 
@@ -273,7 +274,9 @@ def fault_events(
     second, level the mean loss so far; the end is again the last row where it was zero. The
     health is the median k over the event, its interval that -+ z times the median sigma. An
     event ends "recovered" inside the data, "control lost" or "landed" where the hover model
-    stops holding while it is active, "log ended" at the end of the data.
+    stops holding while it is active, "log ended" at the end of the data. `detected` and
+    `end_detected` are the times the evidence crossed `evidence`: when a detector running on
+    board with this k would have raised the onset and the end (None: not in the data).
 
     `centred`: k is a smoothed estimate, which sees a step from both sides and so spreads it
     over a kernel centred on the step, where a causal one starts to respond at the step. The
@@ -288,11 +291,11 @@ def fault_events(
     for rotor in range(m):
         loss = 1.0 - k[:, rotor]
         ok = valid & np.isfinite(loss)
-        for a, b, open_ in _cusum_events(time, loss, sigma[:, rotor], ok, rule):
-            level = float(np.median(k[a:b, rotor]))
+        for a, b, open_, alarm, end_alarm in _cusum_events(time, loss, sigma[:, rotor], ok, rule):
+            health = float(np.median(k[a:b, rotor]))
             half = rule.z * float(np.median(sigma[a:b, rotor]))
             if centred:
-                a, b = _half_loss_crossings(loss, a, b, open_, 0.5 * (1.0 - level))
+                a, b = _half_loss_crossings(loss, a, b, open_, 0.5 * (1.0 - health))
             if not open_:
                 ended, end = "recovered", float(time[b])
             elif b in stop_reason:
@@ -306,9 +309,11 @@ def fault_events(
                     "onset": float(time[a]),
                     "end": end,
                     "ended": ended,
-                    "health": level,
-                    "health_low": max(0.0, level - half),
-                    "health_high": min(1.0, level + half),
+                    "health": health,
+                    "health_low": max(0.0, health - half),
+                    "health_high": min(1.0, health + half),
+                    "detected": float(time[alarm]),
+                    "end_detected": None if end_alarm is None else float(time[end_alarm]),
                 }
             )
     return sorted(events, key=lambda e: (e["onset"], e["rotor"]))

@@ -212,27 +212,7 @@ def assess(p: Plan, flight: FlightLog, causal: bool = False) -> ReplayRun:
         f = f * common[:, None]
     arrays, failure = _assess_stretches(p, flight, f, valid)
     if arrays:
-        # the smoothed estimate again, with the fault walk only where the first one's events
-        # change
-        walk = diagnosis.change_walk(
-            flight.time,
-            diagnosis.fault_events(
-                flight.time,
-                arrays[replay_format.SMOOTHED_K],
-                arrays[replay_format.SMOOTHED_K_STD],
-                valid,
-                stretches,
-                rule,
-                centred=True,
-            ),
-            valid,
-            rule,
-            f,
-            arrays[replay_format.SMOOTHED_K],
-            _rotor_walk(p, flight.dt),
-        )
-        smoothed, _ = _assess_stretches(p, flight, f, valid.copy(), walk=walk)
-        arrays.update({k: v for k, v in smoothed.items() if k in SMOOTHED_SERIES})
+        arrays = _second_smoothed_pass(p, flight, f, valid, stretches, arrays)
     if not arrays:
         raise ConfigError(
             f"{flight.identity['file']}: no stretch of the flight window is inside the hover "
@@ -243,6 +223,26 @@ def assess(p: Plan, flight: FlightLog, causal: bool = False) -> ReplayRun:
     run.summary = summarise(run, valid, stretches, calibration, causal, failure)
     run.summary["measurement_noise"] = noise
     return run
+
+
+def _second_smoothed_pass(
+    p: Plan,
+    flight: FlightLog,
+    f: np.ndarray,
+    valid: np.ndarray,
+    stretches: list[diagnosis.Stretch],
+    arrays: dict[str, np.ndarray],
+) -> dict[str, np.ndarray]:
+    """The arrays with the smoothed series replaced by a second smoothed pass whose fault walk
+    is open only where the first pass's events change (docs/method.md §9.5,
+    diagnosis.change_walk)."""
+    rule, k = p.config.log.events, arrays[replay_format.SMOOTHED_K]
+    events = diagnosis.fault_events(
+        flight.time, k, arrays[replay_format.SMOOTHED_K_STD], valid, stretches, rule, True
+    )
+    walk = diagnosis.change_walk(flight.time, events, valid, rule, f, k, _rotor_walk(p, flight.dt))
+    smoothed, _ = _assess_stretches(p, flight, f, valid.copy(), walk=walk)
+    return {**arrays, **{key: v for key, v in smoothed.items() if key in SMOOTHED_SERIES}}
 
 
 def _rotor_walk(p: Plan, dt: float) -> float:
