@@ -310,8 +310,9 @@ def summarise(
     smoothed = replay_format.SMOOTHED_K in a and not causal
     k = a[replay_format.SMOOTHED_K if smoothed else replay_format.ESTIMATE_K]
     k_std = a[replay_format.SMOOTHED_K_STD if smoothed else replay_format.ESTIMATE_K_STD]
-    p = np.where(valid, a[replay_format.P], np.nan)
-    rho = np.where(valid, a[replay_format.RHO_EXACT], np.nan)
+    p = np.where(valid, a[replay_format.SMOOTHED_P if smoothed else replay_format.P], np.nan)
+    rho_key = replay_format.SMOOTHED_RHO_EXACT if smoothed else replay_format.RHO_EXACT
+    rho = np.where(valid, a[rho_key], np.nan)
     i_min = int(np.nanargmin(p)) if np.isfinite(p).any() else 0
     lost = next((s for s in stretches if s.reason not in diagnosis.ON_GROUND and s.start > 0), None)
     last = stretches[-1] if stretches else None
