@@ -8,8 +8,10 @@ import itertools
 import isolation_cases as ic
 import numpy as np
 import pytest
-from quadcap import airframe_preset
+from quadcap import airframe_preset, parse_config, replay, simulate
 from quadcap.diagnosis import sparsest_explanations
+from quadcap.schema import packaged_config, read_yaml
+from synthetic_log import LogPlan, write_log
 
 SEED = 2026
 
@@ -82,3 +84,39 @@ def test_explanations_agree_with_a_brute_force_search():
 def test_a_healthy_wrench_needs_no_faulty_rotor():
     a, _ = _wrench("octo", {})
     assert sparsest_explanations(a, np.array([0.01, 0.0, 0.0, 0.0]), np.full(4, 0.02)) == [()]
+
+
+def test_replay_of_an_octocopter_names_rotors_it_cannot_tell_apart(tmp_path):
+    """A replayed octocopter log with rotors 1 and 5 at 0.5 from 7 s (after the 5 s of hover
+    that calibrate the thrust scale): the events on them say that 3 + 7 explain the data as
+    well (same spin, opposite sides: the same thrust and yaw; the health fit itself spreads the
+    loss over all four, so each of them has an event), while a single fault on rotor 2 is
+    named alone."""
+    quad = read_yaml(packaged_config("px4-quadx"))
+
+    def events(faults):
+        data = read_yaml(packaged_config("octo-scenario"))
+        data["faults"] = faults
+        data["sim"]["duration"] = 11.0
+        for key in ("R", "Q"):
+            data["estimator"][key] = quad["estimator"][key]
+        data["log"] = {"motors": list(range(1, 9)), "thrust": {"model": "thr_mdl_fac"}}
+        data["assessment"] = {
+            "measure": "acai",
+            "rho_fit": {"family": "quadratic", "coefficients": [0.0, 2.0, -1.0]},
+            "epsilon": 0.4,
+            "capability_from": "fit",
+        }
+        config = parse_config(data)
+        folder = tmp_path / str(len(faults))
+        folder.mkdir()
+        log_plan = LogPlan(seed=3, commands="actuator_motors", f_max=6.125)
+        ulg, _ = write_log(simulate(config, seed=3), log_plan, folder)
+        return replay.replay(ulg, config).summary["events"]
+
+    pair = events([{"rotor": r, "step": {"at": 7.0, "to": 0.5}} for r in (1, 5)])
+    assert {e["rotor"] for e in pair} <= {1, 3, 5, 7} and {1, 5} <= {e["rotor"] for e in pair}
+    for e in pair:
+        assert e["explained_by"] == [[1, 5], [3, 7]], e
+    (single,) = events([{"rotor": 2, "step": {"at": 7.0, "to": 0.5}}])
+    assert single["rotor"] == 2 and single["explained_by"] == [[2]]

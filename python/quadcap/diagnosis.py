@@ -413,3 +413,28 @@ def sparsest_explanations(
         if found:
             return found
     return []
+
+
+def explain_events(
+    events: list[dict[str, Any]],
+    time: np.ndarray,
+    d: np.ndarray,
+    f: np.ndarray,
+    bf: np.ndarray,
+    rule: EventRule,
+) -> None:
+    """Adds to each event `explained_by`: the sparsest sets of rotors (1-based) that explain
+    the mean fault vector d over the event's rows to within rule.z standard deviations of its
+    spread there (sparsest_explanations, A = B_f diag(mean f)). More than one set: the data
+    cannot tell those rotors apart, whatever the health fit chose (docs/method.md §5.2). For
+    airframes with more rotors than the four channels of d; a four-rotor B_f is invertible and
+    every loss has one explanation."""
+    for e in events:
+        end = time[-1] if e["end"] is None else e["end"]
+        rows = (time >= e["onset"]) & (time <= end) & np.all(np.isfinite(d), axis=1)
+        if not rows.any():
+            continue
+        a = bf * f[rows].mean(axis=0)
+        spread = rule.z * d[rows].std(axis=0)
+        sets = sparsest_explanations(a, d[rows].mean(axis=0), spread)
+        e["explained_by"] = [[i + 1 for i in s] for s in sets]

@@ -314,6 +314,11 @@ def summarise(
     rho_key = replay_format.SMOOTHED_RHO_EXACT if smoothed else replay_format.RHO_EXACT
     rho = np.where(valid, a[rho_key], np.nan)
     i_min = int(np.nanargmin(p)) if np.isfinite(p).any() else 0
+    events = diagnosis.fault_events(time, k, k_std, valid, stretches, rule, smoothed)
+    if k.shape[1] > 4:
+        d = a[replay_format.SMOOTHED_D if smoothed else replay_format.ESTIMATE_D]
+        f = a[replay_format.COMMAND_F]
+        diagnosis.explain_events(events, time, d, f, run.plan.config.airframe.B_f, rule)
     lost = next((s for s in stretches if s.reason not in diagnosis.ON_GROUND and s.start > 0), None)
     last = stretches[-1] if stretches else None
     landed = None
@@ -342,7 +347,7 @@ def summarise(
         "touchdown": None
         if landed is None or landed.contact is None
         else float(time[landed.contact]),
-        "events": diagnosis.fault_events(time, k, k_std, valid, stretches, rule, smoothed),
+        "events": events,
         "capability_min": float(p[i_min]) if np.isfinite(p).any() else None,
         "capability_min_time": float(time[i_min]),
         "rho_hat_exact_min": float(np.nanmin(rho)) if np.isfinite(rho).any() else None,
@@ -384,6 +389,10 @@ def format_summary(summary: dict[str, Any]) -> str:
             f"  rotor {e['rotor']}: from {e['onset']:.2f} s {end} ({e['ended']}), health "
             f"{e['health']:.2f} [{e['health_low']:.2f}, {e['health_high']:.2f}]"
         )
+        sets = e.get("explained_by", [])
+        if len(sets) > 1:
+            named = " or ".join("+".join(map(str, s)) for s in sets)
+            lines.append(f"    the data cannot tell rotors {named} apart")
     lost, landed = summary["control_lost"], summary["touchdown"]
     if lost is not None:
         lines.append(f"  control lost at {lost['time']:.2f} s ({lost['reason']}): no health after")
