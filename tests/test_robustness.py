@@ -964,6 +964,37 @@ def test_a_file_size_limit_in_replay(workers, flight_log, tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["events.csv"]  # the table of errors
 
 
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 1 MiB tmpfs (root only, where mounting is allowed): a full disk, ENOSPC."""
+    if not ROOT or shutil.which("mount") is None:
+        pytest.skip("mounting a tmpfs needs root")
+    folder = tmp_path / "disk"
+    folder.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(folder)],
+                             capture_output=True)  # fmt: skip
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs: {mounted.stderr.decode(errors='replace')}")
+    yield folder
+    subprocess.run(["umount", str(folder)], check=True)
+
+
+@pytest.mark.parametrize(
+    "args, output",
+    [
+        (["epsilon", "--trials", "20000", "--rho", "0.5", "-o", "out.h5", "--quiet"], "out.h5"),
+        (["fit-rho", "--samples", "20", "--steps", "4", "--plot", "f.png", "--quiet"], "f.png"),
+    ],
+    ids=["epsilon", "fit-rho-plot"],
+)
+def test_a_full_disk_is_one_line(args, output, small_disk):
+    filler = small_disk / "filler"  # leaves 64 KiB
+    filler.write_bytes(bytes((1 << 20) - (64 << 10)))
+    proc = quadcap(args, small_disk)
+    one_line(proc, 1, f"{output}: No space left on device")
+    assert sorted(p.name for p in small_disk.iterdir()) == ["filler"]
+
+
 # ---- memory limit: std::bad_alloc and MemoryError are one line
 
 MEMORY = 1_500_000_000  # bytes of address space (the interpreter and libraries take ~0.7 GB)
