@@ -284,3 +284,17 @@ def test_folder_of_ulog2csv_folders_says_pass_each_folder(flight, tmp_path):
         subprocess.run([BIN / "ulog2csv", "-o", outer / name, flight / "f.ulg"], check=True)
     result = run("replay", outer, "--config", "px4-quadx", "-o", tmp_path / "o.h5")
     assert "a folder of 2 ulog2csv folders, not one log's; pass each folder" in result.output
+
+
+def test_xarray_selection_carries_its_column_unit(short_results):
+    """After `.sel(state="h")` the series still has the whole row's `units` attribute (an
+    attribute cannot follow a selection) but its `state_units` coordinate is that column's."""
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    with xr.open_datatree(short_results, engine="h5netcdf") as tree:
+        x = tree["truth"]["x"]
+        assert x.sel(state="h").state_units.item() == "m"
+        assert list(x.state_units.values) == ["rad"] * 3 + ["m"] + ["rad/s"] * 3 + ["m/s"]
+        d = tree["estimate"]["d"]
+        assert d.sel(channel="d_T").channel_units.item() == "N"
+        assert tree["estimate"]["x"].sel(state="v_h").state_units.item() == "m/s"

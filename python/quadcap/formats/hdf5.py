@@ -282,6 +282,20 @@ def labels(f: h5py.File, name: str, values: Any, units: str = "") -> h5py.Datase
     return ds
 
 
+def column_units(ds: h5py.Dataset, scale: h5py.Dataset, units: Sequence[str]) -> None:
+    """The unit of each column of `ds` (its axis 1 runs along the label scale `scale`) as the
+    dataset `<scale>_units` beside it, named in `ds`'s `coordinates` attribute: xarray and
+    netCDF tools see a coordinate, so after `.sel(state="h")` the series carries its own
+    column's unit (the `units` attribute, one string for the whole row, cannot follow a
+    selection)."""
+    group = ds.parent
+    name = f"{scale.name.rsplit('/', 1)[-1]}_units"
+    if name not in group:
+        coordinate = group.create_dataset(name, data=np.array(list(units), dtype=_STRING))
+        coordinate.dims[0].attach_scale(scale)
+    ds.attrs["coordinates"] = name
+
+
 def time_axis(f: h5py.File, rows: int) -> h5py.Dataset:
     """The `time` dimension scale (s), growing as rows are appended (`grow`)."""
     ds = growing(f, TIME, (), "s", rows)

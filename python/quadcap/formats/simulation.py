@@ -7,6 +7,8 @@
 /truth/x  /estimate/x      (steps, 8) phi, theta, psi, h, p, q, r, v_h (rad, m, rad/s, m/s)
 /truth/k  /estimate/k      (steps, m) rotor health (1 = healthy)
 /estimate/d                (steps, 4) fault estimate d_T, d_L, d_M, d_N (N, N m)
+<group>/state_units, <group>/channel_units   beside each x and d: the unit of each column
+                           (named in the series' `coordinates` attribute, an xarray coordinate)
 /command/f                 (steps, m) rotor thrust commands, N
 /assessment/P              (steps,) capability (paper eq. 26)
 /assessment/rho_hat_fit, rho_hat_exact, rho_true   (steps,) in the measure's units
@@ -45,6 +47,10 @@ P, RHO_FIT, RHO_EXACT, RHO_TRUE = (
     "assessment/rho_true",
 )
 HEALTH_UNITS = "1 (rotor health, 1 = healthy)"
+
+
+# The per-column units beside the series whose columns have units of their own.
+COLUMN_UNITS = {"state_units": STATE_UNITS, "channel_units": FAULT_UNITS}
 
 
 def layout(name: str, rotors: int) -> tuple[tuple[int, ...], str | None]:
@@ -97,6 +103,9 @@ class Series:
                 rows,
                 dims=(t, scales[scale] if scale else None),
             )
+            if name in ("x", "d"):  # one unit a column: a coordinate of them beside the series
+                assert scale is not None
+                hdf5.column_units(self.datasets[key], scales[scale], COLUMN_UNITS[f"{scale}_units"])
 
     def append(self, time: np.ndarray, arrays: dict[str, np.ndarray]) -> None:
         hdf5.grow(self.time, time)
@@ -261,6 +270,8 @@ def _series(f: Any, required: tuple[str, ...]) -> tuple[dict[str, Any], dict[str
             raise ValueError(f"{group} is a dataset, expected a group")
         for name, ds in f[group].items():
             key = f"{group}/{name}"
+            if name in COLUMN_UNITS and isinstance(ds, h5py.Dataset) and ds.ndim == 1:
+                continue  # a coordinate of the series beside it (hdf5.column_units)
             if not isinstance(ds, h5py.Dataset):
                 raise ValueError(f"{key} is a group, expected a dataset")
             columns, scale = layout(name, rotors or 0)
