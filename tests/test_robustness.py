@@ -887,6 +887,16 @@ def flight_log(tmp_path_factory) -> tuple[Path, Path]:
     return write_log(simulate(parse_config(data), seed=5), LogPlan(seed=2), folder)
 
 
+def copies(ulg: Path, count: int, folder: Path) -> tuple[Path, Path]:
+    """(a folder of `count` copies of the log, an empty output folder) in `folder`."""
+    logs, out = folder / "logs", folder / "out"
+    logs.mkdir()
+    out.mkdir()
+    for i in range(count):
+        shutil.copy(ulg, logs / f"l{i:02d}.ulg")
+    return logs, out
+
+
 # ---- concurrent runs writing one output
 
 
@@ -950,12 +960,7 @@ def test_a_file_size_limit_in_replay(workers, flight_log, tmp_path):
         one_line(proc, 1, "r.h5: File too large")
         assert list(tmp_path.iterdir()) == []
         return
-    logs = tmp_path / "logs"
-    logs.mkdir()
-    for i in range(3):
-        shutil.copy(ulg, logs / f"l{i}.ulg")
-    out = tmp_path / "out"
-    out.mkdir()
+    logs, out = copies(ulg, 3, tmp_path)
     args = ["replay", str(logs), "--config", config, "-o", str(out), "--workers", workers]
     proc = quadcap(args, tmp_path, preexec_fn=limited(fsize=FSIZE))
     assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
@@ -1092,12 +1097,7 @@ def gone(pid: int) -> bool:
 
 def test_sighup_during_a_replay_of_many_logs_leaves_nothing(flight_log, tmp_path):
     ulg, _ = flight_log
-    logs = tmp_path / "logs"
-    logs.mkdir()
-    for i in range(12):
-        shutil.copy(ulg, logs / f"l{i:02d}.ulg")
-    out = tmp_path / "out"
-    out.mkdir()
+    logs, out = copies(ulg, 12, tmp_path)
     args = ["replay", str(logs), "--config", str(ulg.parent / "px.yaml"), "-o", str(out),
             "--workers", "2"]  # fmt: skip
     proc = subprocess.Popen([*QUADCAP, *args], cwd=tmp_path, stdout=subprocess.PIPE,
