@@ -222,8 +222,8 @@ def test_a_commanded_thrust_cut_is_not_free_fall():
 
 def test_change_walk_frees_a_rotor_only_at_its_change_points():
     """The second smoothed pass's walk: 1 for rotor 1 within evidence / 2 of its onset and end,
-    1 for all rotors in the first evidence s of the stretch, the floor for a healthy rotor
-    elsewhere; inside the event it follows the command's range times the loss."""
+    a second's walk at once for all rotors at the stretch's first row, the floor for a healthy
+    rotor elsewhere; inside the event it follows the command's range times the loss."""
     n, rate = 3000, 100.0
     time = np.arange(n) / rate
     valid = np.ones(n, dtype=bool)
@@ -237,11 +237,10 @@ def test_change_walk_frees_a_rotor_only_at_its_change_points():
     walk = diagnosis.change_walk(time, [event], valid, RULE, f, k, rotor_walk)
     half = RULE.evidence / 2
     near = (np.abs(time - 10.0) <= half) | (np.abs(time - 20.0) <= half)
-    assert np.all(walk[near, 0] == 1.0) and np.all(walk[time <= RULE.evidence] == 1.0)
-    healthy = time > RULE.evidence
-    assert np.all(walk[healthy, 1:] == diagnosis.SEGMENT_WALK)
+    rows = int(RULE.evidence * rate)
+    assert np.all(walk[near, 0] == 1.0) and np.all(walk[0] == rows)
+    assert np.all(walk[1:, 1:] == diagnosis.SEGMENT_WALK)
     quiet = (time > 11) & (time < 14)
     assert np.all(walk[quiet, 0] == diagnosis.SEGMENT_WALK)  # a steady command: the floor
-    rows = int(RULE.evidence * rate)
     # the window of row 1550 holds the whole 2 N ramp: (loss 0.5 x 2 N)^2 over the walk's variance
     assert walk[1550, 0] == pytest.approx((0.5 * 2.0) ** 2 / (rotor_walk * rows))

@@ -334,9 +334,10 @@ def change_walk(
     """Per-row, per-rotor factors on the fault walk for the second smoothed pass
     (docs/method.md §9.5; _core.run_replay's `walk`), from the first pass's events and health
     k and the commands f (N x m):
-    - 1 for a rotor within rule.evidence / 2 s of its events' onsets and ends, and for every
-      rotor in the first rule.evidence s of each assessable stretch (where the filter
-      converges from d = 0);
+    - 1 for a rotor within rule.evidence / 2 s of its events' onsets and ends;
+    - at the first row of each assessable stretch, where the filter starts from d = 0, the
+      walk of rule.evidence s at once for every rotor (the uncertainty of the starting d,
+      without a second in which every rotor may move: the smoother has the rows after it);
     - inside a rotor's event, what its commands ask for: the filter's d is the lost thrust
       (1 - k) f_c, which moves as f_c moves even at a constant health, so the factor is the
       squared change of (1 - k) f_c over rule.evidence s (the range of f_c there times the
@@ -360,7 +361,7 @@ def change_walk(
             if t is not None:
                 walk[(time >= t - half) & (time <= t + half), j] = 1.0
     for a, _ in runs(valid):
-        walk[(time >= time[a]) & (time <= time[a] + rule.evidence)] = 1.0
+        walk[a] = max(walk[a].max(), float(rows))  # the start: a second's walk at once
     return walk
 
 
