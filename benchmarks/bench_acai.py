@@ -18,6 +18,7 @@ import quadcap
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import reference as ref  # noqa: E402
+from timing import recorded  # noqa: E402
 
 
 def per_call(fn, number):
@@ -64,4 +65,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        main()

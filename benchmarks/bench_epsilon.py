@@ -1,4 +1,4 @@
-"""Speed of the epsilon Monte Carlo (issue 5), with ratios against baselines run in the same
+"""Speed of the epsilon Monte Carlo, with ratios against baselines run in the same
 process: the NumPy reference trial (tests/reference_epsilon.py), one local worker against two,
 and a Dask LocalCluster (127.0.0.1, in-process workers) against the local path.
 Target: 1e4 trials of 0.8 s at 1 kHz in <= 1 s on the machine's two cores.
@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from timing import best_of
+from timing import best_of, recorded
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the reference trial
 
@@ -110,4 +110,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        main()

@@ -18,6 +18,7 @@ from pathlib import Path
 from quadcap import plotting
 from quadcap.config import parse_config
 from quadcap.scenario import simulate
+from timing import recorded
 
 
 def main() -> None:
@@ -55,4 +56,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        main()

@@ -30,6 +30,7 @@ from quadcap.config import load_config  # noqa: E402
 from quadcap.recovery import recovery_system, subset_count  # noqa: E402
 from quadcap.scenario import build_spec, plan  # noqa: E402
 from quadcap.schema import packaged_config  # noqa: E402
+from timing import recorded  # noqa: E402
 
 SCENARIOS = ("paper.yaml", "hexa-scenario.yaml", "octo-scenario.yaml")
 
@@ -121,4 +122,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        main()

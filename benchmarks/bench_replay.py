@@ -1,4 +1,4 @@
-"""Speed of `quadcap replay` (issue 8): a 4-minute synthetic PX4 log (ULog, body rates at
+"""Speed of `quadcap replay`: a 4-minute synthetic PX4 log (ULog, body rates at
 250 Hz, attitude 100 Hz, position 50 Hz, PWM 100 Hz) end to end (read, align, assess, write
 HDF5), target <= 1 s; and the assessment loop against its NumPy port (tests/
 reference_replay.py) on the same log, target >= 100x.
@@ -18,7 +18,7 @@ from long_log import arguments, long_log  # first: puts tests/ on the path
 from quadcap import _core, flightlog, replay
 from quadcap.scenario import exact_margin_table
 from reference_replay import replay_reference
-from timing import best_of
+from timing import best_of, recorded
 
 
 def main() -> None:
@@ -66,4 +66,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        main()

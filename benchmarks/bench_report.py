@@ -1,4 +1,4 @@
-"""Size and speed of `quadcap report` (issue 17): the page of a 4-minute synthetic PX4 log
+"""Size and speed of `quadcap report`: the page of a 4-minute synthetic PX4 log
 (benchmarks/long_log.py: body rates at 250 Hz, 59,946 rows), targets at most 3 MB and 2 s,
 against the replay that wrote the file and the PNG figure of the same file (`quadcap plot`);
 and a fleet of 24 such logs' results (24 pages and the fleet table), target 10 s on 2 cores,
@@ -21,7 +21,7 @@ from pathlib import Path
 import h5py
 from long_log import long_log  # first: puts tests/ on the path
 from quadcap import plotting, replay, report
-from timing import best_of
+from timing import best_of, recorded
 
 
 def main() -> None:
@@ -78,4 +78,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        main()

@@ -1,4 +1,4 @@
-"""Speed of the 1 kHz assessment loop (issue 4), with ratios against baselines run in the same
+"""Speed of the 1 kHz assessment loop, with ratios against baselines run in the same
 process: the NumPy reference loop (tests/reference_loop.py) and the same loop with filterpy's
 ExtendedKalmanFilter as the estimator. Targets: <= 2 us per step including the exact margin;
 the 10 s paper scenario in <= 20 ms of compute.
@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from timing import best_of
+from timing import best_of, recorded
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the reference loop
 
@@ -134,4 +134,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        main()

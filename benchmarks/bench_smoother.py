@@ -21,7 +21,7 @@ from quadcap import _core, flightlog, replay
 from quadcap.formats import replay as fmt
 from reference_loop import Reference
 from reference_replay import replay_reference, rts
-from timing import best_of
+from timing import best_of, recorded
 
 
 def main() -> None:
@@ -108,4 +108,5 @@ def write_arrays(out: Path, flight, config, result) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        main()

@@ -2,7 +2,7 @@
 
 Baseline: `python -c "import numpy, click"`; measured: `quadcap --help`, `quadcap acai --help`
 and `python -c "import quadcap"`. Each is the median of REPEATS fresh processes in this run;
-the target (issue 10) is within 2x of the baseline.
+the target is within 2x of the baseline.
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ import statistics
 import subprocess
 import sys
 import time
+
+from timing import recorded
 
 REPEATS = 15
 
@@ -39,4 +41,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        main()

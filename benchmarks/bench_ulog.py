@@ -14,7 +14,7 @@ from pathlib import Path
 from quadcap import replay
 from quadcap.config import named_config
 from quadcap.scenario import plan, simulate, write_flight_log
-from timing import best_of
+from timing import best_of, recorded
 
 
 def main() -> None:
@@ -40,4 +40,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        main()

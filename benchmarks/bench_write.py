@@ -3,8 +3,8 @@
 A 60 s scenario (the paper quadrotor, hovering from a level start so that it does not crash,
 60,000 steps): the simulation time, then the time to write its results file as quadcap does (no
 filter) and, for the choice of that default, the same datasets with h5py's lzf and gzip filters.
-Ratios are against the simulation time of the same run (target, issue 10: write <= 0.1 s).
-Last, the same run streaming to its file as `quadcap simulate` does (issue 11), against
+Ratios are against the simulation time of the same run (target: write <= 0.1 s).
+Last, the same run streaming to its file as `quadcap simulate` does, against
 simulating in memory and then writing.
 """
 
@@ -20,6 +20,7 @@ import numpy as np
 from quadcap.config import parse_config
 from quadcap.scenario import plan, simulate, write_results
 from quadcap.schema import packaged_config, read_yaml
+from timing import recorded
 
 ARRAYS = ("x", "x_hat", "d_hat", "k", "k_hat", "f_c", "capability", "rho_fit", "rho_exact")
 
@@ -65,4 +66,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        main()

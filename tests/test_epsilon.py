@@ -483,7 +483,7 @@ def _epsilon_note(name):
 @pytest.mark.parametrize("name", PACKAGED_EPSILONS)
 def test_packaged_epsilons_are_precise_and_noted_with_their_interval(name):
     """Each packaged epsilon is the noted count over the noted trials, with the noted 95 %
-    Wilson interval, whose half-width is at most 0.002 (issue 19)."""
+    Wilson interval, whose half-width is at most 0.002."""
     cfg, note = _epsilon_note(name)
     trials, successes = int(note["trials"]), int(note["successes"])
     assert cfg.assessment.epsilon == round(successes / trials, 4)

@@ -1,4 +1,4 @@
-"""Ctrl-C and SIGTERM during real runs (issue 11): real signals sent to real `quadcap`
+"""Ctrl-C and SIGTERM during real runs: real signals sent to real `quadcap`
 subprocesses while their C++ loops run. Each must stop within the bound (the loops check the
 cancellation flag about every millisecond; 0.5 s is the promise, the test allows for a loaded
 machine), print "quadcap: interrupted", exit 130 and leave no file or temporary file."""

@@ -18,7 +18,7 @@ SEED = 2026
 
 @pytest.mark.parametrize("name", ic.AIRFRAMES)
 def test_single_fault_has_the_lowest_health_in_95_percent(name):
-    """The goal of issue 15: the faulty rotor has the lowest k_hat from 1 s after the fault in
+    """The goal: the faulty rotor has the lowest k_hat from 1 s after the fault in
     at least 95 % of random single faults (measured 200/200 on both with 200 cases)."""
     outcomes = ic.draw_cases(name, 1, 60, SEED)
     r = ic.rates(outcomes)

@@ -1,4 +1,4 @@
-"""A newcomer's second hour (issue 19): input checked before output on every command, the small
+"""A newcomer's second hour: input checked before output on every command, the small
 bugs it lists, summaries that tell the initial transient from a fault, and a simulated flight
 written as a PX4 log that `quadcap replay` assesses and pyulog's own tools open."""
 

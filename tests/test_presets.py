@@ -1,4 +1,4 @@
-"""Airframe presets as configs (issue 19): named wherever a CONFIG is taken, listed, shown in
+"""Airframe presets as configs: named wherever a CONFIG is taken, listed, shown in
 full, copied, drawn, and documented in docs/config.md with a current figure each."""
 
 from __future__ import annotations
@@ -93,7 +93,7 @@ def test_config_show_and_copy_of_a_preset(tmp_path, monkeypatch):
 
 def test_config_copy_into_a_folder(tmp_path, monkeypatch):
     """`config copy paper subdir/` copies into the folder, and refuses an absent one instead of
-    writing a file named like it (issue 19)."""
+    writing a file named like it."""
     monkeypatch.chdir(tmp_path)
     missing = run("config", "copy", "paper", "subdir/")
     assert missing.exit_code == 2 and "DEST: folder subdir/ does not exist" in missing.output

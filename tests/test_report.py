@@ -452,7 +452,7 @@ def test_real_log_page_shows_every_panel(browser, tmp_path, log, config):
     result = _cli(["replay", log, "--config", config, "-o", out, "--report"])
     assert result.exit_code == 0, result.output
     page_path = out.with_suffix(".html")
-    assert page_path.stat().st_size < 3e6  # the size target
+    assert page_path.stat().st_size < 3e6  # the page's size target (3 MB)
     page, errors, remote = _open(browser, page_path)
     try:
         _rendered(page, REPLAY_PANELS)

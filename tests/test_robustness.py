@@ -1,7 +1,7 @@
 """Bad input, runaway sizes and unreachable clusters, as a user meets them: the real `quadcap`
 console script (a subprocess) must refuse each case with exit code 2, exactly one line on
 stderr naming the key or option, no traceback, no file (results or temporary) left behind, and
-within a time bound (issue 11).
+within a time bound.
 
 The cases run concurrently (one subprocess each, two at a time) when the module starts, so the
 module stays well under a minute; each test then checks its own case's outcome.
@@ -731,7 +731,7 @@ def test_the_module_has_enough_cases():
 
 def test_numpy_scalars_are_numbers_everywhere(paper_data):
     """np.int64 / np.float32 / np.uint64 wherever a Python number is taken give the results of
-    the same values as Python numbers (issue 11: N and T were refused)."""
+    the same values as Python numbers (N and T included)."""
     from quadcap import epsilon, fitting, recovery, scenario
     from quadcap.config import airframe_preset, parse_config
 
@@ -818,7 +818,7 @@ def test_size_messages_name_the_option_and_the_right_override():
     assert "allow" not in str(err.value)  # a config key has no override
 
 
-# ---------------------------------------------------------------- hostile environments (issue 18)
+# ---------------------------------------------------------------- hostile environments
 # Real limits (resource.setrlimit in the child), real concurrent processes and real signals;
 # every wait is on a sign of progress (a file appearing, a process ending), never a fixed sleep.
 

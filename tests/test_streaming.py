@@ -1,4 +1,4 @@
-"""Long simulations stream to their results file a stretch of steps at a time (issue 11): the
+"""Long simulations stream to their results file a stretch of steps at a time: the
 stretches are the whole run cut in pieces, the streamed file equals the one written from memory,
 the summary built stretch by stretch equals one computed from the whole arrays, and memory does
 not grow with the duration."""

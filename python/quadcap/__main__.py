@@ -11,7 +11,7 @@ import sys
 
 # One OpenBLAS thread (quadcap's heavy work is its C++ core; BLAS serves small fits): under a
 # memory limit OpenBLAS's thread pool retries its buffer allocations for minutes on the main
-# thread, holding the GIL, so that no signal handler can run (issue 18). Set before NumPy loads.
+# thread, holding the GIL, so that no signal handler can run. Set before NumPy loads.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from quadcap import interrupt  # noqa: E402

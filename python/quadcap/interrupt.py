@@ -1,4 +1,4 @@
-"""Ctrl-C and SIGTERM during a long C++ call (issue 11: every run stops within 0.5 s).
+"""Ctrl-C and SIGTERM during a long C++ call: every run stops within 0.5 s.
 
 Python runs signal handlers only in the main thread and only between bytecodes, so a C++ call
 that holds the main thread for a minute defers Ctrl-C by a minute. `call` therefore runs the

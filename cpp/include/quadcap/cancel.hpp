@@ -1,6 +1,6 @@
 #pragma once
-// Cancellation and progress of the long C++ loops (issue 11: Ctrl-C and SIGTERM take effect
-// within 0.5 s). One process-wide flag: Python sets it from its main thread when a signal
+// Cancellation and progress of the long C++ loops (Ctrl-C and SIGTERM take effect within
+// 0.5 s). One process-wide flag: Python sets it from its main thread when a signal
 // arrives while a worker thread runs the C++ call (quadcap.interrupt); every long loop looks at
 // it at least every few milliseconds. Loops on the calling thread throw `Cancelled` (the
 // bindings turn it into KeyboardInterrupt); loops on their own std::threads return early
