@@ -531,3 +531,21 @@ def test_shared_folder_thrust_is_unchanged_without_the_new_keys():
         np.testing.assert_array_equal(again.f, flight.f)
         np.testing.assert_array_equal(again.x, flight.x)
     assert again.thrust_info["voltage_applied"] is True
+
+
+def test_log_date_from_gps_time():
+    """The log's UTC start: the first GPS sample with a fix (time_utc_usec > 0), less the boot
+    time since the log started; no fix, no date."""
+    from quadcap.flightlog import GPS, utc_start
+
+    start_us = 5_000_000  # the log starts 5 s after boot
+    topics = {
+        (GPS, 0): {
+            "timestamp": np.array([6e6, 8e6, 9e6]),  # no fix at 6 s, then 2024-07-26 11:53:40
+            "time_utc_usec": np.array([0.0, 1_721_994_820e6, 1_721_994_821e6]),
+        }
+    }
+    assert utc_start(start_us, topics) == "2024-07-26T11:53:37"  # 3 s before the fix
+    topics[(GPS, 0)]["time_utc_usec"][:] = 0
+    assert utc_start(start_us, topics) is None
+    assert utc_start(start_us, {}) is None

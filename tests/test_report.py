@@ -27,6 +27,7 @@ DATA = Path(__file__).resolve().parents[1].parent / "shared/data"
 SHARED_LOG = DATA / "px4-quadx-rotor-faults"
 RFLYMAD_LOG = DATA / "rflymad-hil-motor-failure/TestCase_1_2000000000.ulg"
 REPLAY_PANELS = 8  # health, P, rho_hat, commands, altitude, climb rate, attitude, body rates
+MODE_PANEL = 1  # flight modes and arming, where the log has vehicle_status
 SIMULATION_PANELS = 11  # 8 states (fig. 3), k, rho, P (fig. 4)
 
 
@@ -164,7 +165,9 @@ def test_replay_page_header_events_and_panels(runs):
     assert f"{s['window'][0] - start:.2f}-{s['window'][1] - start:.2f} s" in page
     assert "<dd>smoothed (solid; causal dashed)</dd>" in page
     assert _figures(page) == REPLAY_PANELS
-    assert "Not in the results file, so not shown: attitude and rate set-points" in page
+    # the synthetic log has no set-points, no vehicle_status and no multirotor_motor_limits
+    assert "The log has no set-points" in page and "The log has no vehicle_status" in page
+    assert "the log has no multirotor_motor_limits" in page
     assert _offline(page)
     assert page.count("<script") >= 2 and "Bokeh" in page  # BokehJS inlined, then the plots
 
@@ -446,17 +449,28 @@ def test_fleet_page_in_chromium_sorts_and_links(browser, runs, tmp_path):
 
 
 @pytest.mark.skipif(not SHARED_LOG.is_dir() or not RFLYMAD_LOG.exists(), reason="no shared data")
-@pytest.mark.parametrize("log, config", [(SHARED_LOG, "px4-quadx"), (RFLYMAD_LOG, "rflymad-hil")])
-def test_real_log_page_shows_every_panel(browser, tmp_path, log, config):
+@pytest.mark.parametrize(
+    "log, config, panels, saturation",
+    [
+        (SHARED_LOG, "px4-quadx", REPLAY_PANELS, "PX4's multirotor_motor_limits"),
+        # RflyMAD logs set-points and vehicle_status (offboard, armed) as well
+        (RFLYMAD_LOG, "rflymad-hil", REPLAY_PANELS + MODE_PANEL, "PX4's multirotor_motor_limits"),
+    ],
+)
+def test_real_log_page_shows_every_panel(browser, tmp_path, log, config, panels, saturation):
     out = tmp_path / "real.h5"
     result = _cli(["replay", log, "--config", config, "-o", out, "--report"])
     assert result.exit_code == 0, result.output
     page_path = out.with_suffix(".html")
     assert page_path.stat().st_size < 3e6  # the page's size target (3 MB)
+    text = html.unescape(page_path.read_text())
+    assert f"Saturation: {saturation}" in text
+    assert ("offboard" in text) == (panels > REPLAY_PANELS)
+    assert ("The log has no set-points" in text) == (config == "px4-quadx")
     page, errors, remote = _open(browser, page_path)
     try:
-        _rendered(page, REPLAY_PANELS)
-        assert page.evaluate(_PLOTS) == REPLAY_PANELS
+        _rendered(page, panels)
+        assert page.evaluate(_PLOTS) == panels
         _not_blank(page, tmp_path)
     finally:
         page.close()

@@ -25,7 +25,7 @@ import io
 import math
 import re
 from dataclasses import dataclass, field
-from datetime import datetime
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -43,9 +43,21 @@ RATES_SETPOINT = "vehicle_rates_setpoint"
 POSITION_SETPOINT = "vehicle_local_position_setpoint"
 HOVER_THRUST = "hover_thrust_estimate"
 BATTERY = "battery_status"
+STATUS = "vehicle_status"  # nav_state (flight mode), arming_state
+MOTOR_LIMITS = "multirotor_motor_limits"  # saturation_status bits
+GPS = "vehicle_gps_position"  # time_utc_usec: the log's date
 ACCELEROMETER = "sensor_combined"  # accelerometer_m_s2, body FRD (also a rate topic)
 # Optional topics: without them the matching FlightLog arrays are NaN.
-EXTRA_TOPICS = (ATTITUDE_SETPOINT, RATES_SETPOINT, POSITION_SETPOINT, HOVER_THRUST, BATTERY)
+EXTRA_TOPICS = (
+    ATTITUDE_SETPOINT,
+    RATES_SETPOINT,
+    POSITION_SETPOINT,
+    HOVER_THRUST,
+    BATTERY,
+    STATUS,
+    MOTOR_LIMITS,
+    GPS,
+)
 TOPICS = (ATTITUDE, POSITION, LAND, *RATE_TOPICS, *COMMAND_TOPICS, *EXTRA_TOPICS)
 RATE_FIELDS = {"vehicle_angular_velocity": "xyz", "sensor_combined": "gyro_rad"}
 COMMAND_FIELDS = {"actuator_motors": "control", "actuator_outputs": "output"}
@@ -95,6 +107,8 @@ class FlightLog:
     reference: np.ndarray  # N x 8 set-points in the state order of x (NaN: none logged)
     hover_thrust: np.ndarray  # N PX4's hover-thrust estimate, normalised (NaN: none valid)
     specific_force: np.ndarray  # N x 3 accelerometer, m/s^2, body FRD (NaN: not logged)
+    status: np.ndarray  # N x 2 vehicle_status nav_state, arming_state, held (NaN: not logged)
+    saturation: np.ndarray  # N multirotor_motor_limits.saturation_status, held (NaN: not logged)
     thrust_info: dict[str, Any] = field(default_factory=dict)  # limits, fac and their sources
 
 
@@ -149,7 +163,9 @@ def read_ulog(path: Path) -> RawLog:
         "sys_name": info.get("sys_name"),
         "ver_sw": info.get("ver_sw"),
         "ver_sw_release": release_name(info.get("ver_sw_release")),
-        "start_time": _start_time(path.name) or _start_time(str(path.parent)),
+        "start_time": _start_time(path.name)
+        or _start_time(str(path.parent))
+        or utc_start(int(ulog.start_timestamp), topics),
         "start_timestamp_us": int(ulog.start_timestamp),
         "truncated": bool(ulog.file_corruption),
     }
@@ -403,6 +419,32 @@ def setpoints(log: RawLog, time: np.ndarray, psi: np.ndarray) -> np.ndarray:
     if vertical_sp is not None:
         ref[:, [3, 7]] = -_hold(time, *vertical_sp)
     return ref
+
+
+def _held(log: RawLog, topic: str, names: list[str], time: np.ndarray) -> np.ndarray:
+    """N x fields of an optional topic held on `time` (NaN before its first sample, or all NaN
+    when it is not logged): the flight mode and arming state, the motors' saturation flags."""
+    samples = _optional(log, topic, names)
+    return np.full((len(time), len(names)), np.nan) if samples is None else _hold(time, *samples)
+
+
+def utc_start(
+    log_start_us: int, topics: dict[tuple[str, int], dict[str, np.ndarray]]
+) -> str | None:
+    """The UTC date and time of the log's start from GPS (vehicle_gps_position.time_utc_usec at
+    its first sample with a fix, less the boot time since the log started), ISO 8601; None
+    without one."""
+    columns = topics.get((GPS, 0))
+    if columns is None or "time_utc_usec" not in columns:
+        return None
+    utc, boot = columns["time_utc_usec"], columns["timestamp"]
+    fixed = np.flatnonzero(utc > 0)
+    if not fixed.size:
+        return None
+    start = (utc[fixed[0]] - (boot[fixed[0]] - log_start_us)) / 1e6
+    return datetime.fromtimestamp(start, tz=timezone.utc).replace(tzinfo=None).isoformat(
+        timespec="seconds"
+    )
 
 
 def hover_thrust(log: RawLog, time: np.ndarray) -> np.ndarray:
@@ -687,6 +729,8 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
         reference=setpoints(log, time, x[:, 2]),
         hover_thrust=hover_thrust(log, time),
         specific_force=specific_force(log, time),
+        status=_held(log, STATUS, ["nav_state", "arming_state"], time),
+        saturation=_held(log, MOTOR_LIMITS, ["saturation_status"], time)[:, 0],
         thrust_info=info,
     )
 

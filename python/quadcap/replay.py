@@ -218,7 +218,15 @@ def assess(p: Plan, flight: FlightLog, causal: bool = False) -> ReplayRun:
             f"{flight.identity['file']}: no stretch of the flight window is inside the hover "
             f"model ({', '.join(sorted({s.reason for s in stretches}))} throughout)"
         )
-    arrays = {replay_format.MEASURED_X: flight.x, **arrays, replay_format.COMMAND_F: f}
+    arrays = {
+        replay_format.MEASURED_X: flight.x,
+        **arrays,
+        replay_format.COMMAND_F: f,
+        replay_format.SETPOINT_X: flight.reference,
+        replay_format.STATUS_NAV: flight.status[:, 0],
+        replay_format.STATUS_ARMING: flight.status[:, 1],
+        replay_format.STATUS_SATURATION: flight.saturation,
+    }
     run = ReplayRun(p, flight, arrays, {})
     run.summary = summarise(run, valid, stretches, calibration, causal, failure)
     run.summary["measurement_noise"] = noise

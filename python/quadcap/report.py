@@ -10,9 +10,11 @@ Choices:
   what every row would have drawn; values travel as float32.
 - A replay page shows time from the log's start (the ULog's first timestamp; the log clock,
   since boot, where the log has none), the log clock in the hover read-out; angles in degrees.
-  Panels the results file cannot fill (set-points, flight modes, arming) are named in a note.
-  Saturation is read off the logged commands: at or beyond the config's PWM or normalised
-  limits (`multirotor_motor_limits` is not in the results file).
+  Set-points, flight modes and arming come from the results file where the log had them
+  (`setpoint/x`, `status/`); a panel the log cannot fill says so in a note. Saturation is
+  PX4's own (`multirotor_motor_limits`: valid, and a motor at its upper or lower limit) where
+  logged, else read off the logged commands: at or beyond the config's PWM or normalised
+  limits.
 - Several results: the fleet page at the output, and each file's page beside it as
   <results stem>.html; all of them appear together (formats.hdf5.together).
 - Colours: the Okabe-Ito colour-blind-safe palette (Bokeh's Colorblind8).
@@ -362,6 +364,52 @@ def _layout(panels: list[Any]) -> Any:
 # ---------------------------------------------------------------- the replay page
 
 DEG = 180.0 / math.pi
+# PX4's vehicle_status.nav_state and arming_state values (uORB VehicleStatus)
+NAV_STATES = {
+    0: "manual",
+    1: "altitude",
+    2: "position",
+    3: "mission",
+    4: "hold",
+    5: "return",
+    10: "acro",
+    12: "descend",
+    13: "termination",
+    14: "offboard",
+    15: "stabilized",
+    17: "takeoff",
+    18: "land",
+    19: "follow target",
+    20: "precision land",
+    21: "orbit",
+    22: "VTOL takeoff",
+}
+ARMED = 2
+# multirotor_motor_limits.saturation_status: bit 0 valid, bits 1-2 a motor at its upper / lower
+# limit (the further bits say which axis the allocation gave up)
+SATURATION_VALID, SATURATION_MOTOR = 0b1, 0b110
+
+
+def _logged_saturation(status: np.ndarray) -> np.ndarray | None:
+    """Rows where PX4 reported a motor at a limit, or None when the log has no such report."""
+    known = np.isfinite(status)
+    if not known.any():
+        return None
+    bits = np.where(known, status, 0).astype(np.int64)
+    return ((bits & SATURATION_VALID) != 0) & ((bits & SATURATION_MOTOR) != 0)
+
+
+def _runs_of(t: np.ndarray, values: np.ndarray) -> list[tuple[float, float, float]]:
+    """(start, end, value) of each run of equal finite values."""
+    out: list[tuple[float, float, float]] = []
+    known = np.flatnonzero(np.isfinite(values))
+    if not known.size:
+        return out
+    v = values[known]
+    cuts = np.flatnonzero(np.diff(v) != 0) + 1
+    for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(v)], strict=True):
+        out.append((float(t[known[a]]), float(t[known[b - 1]]), float(v[a])))
+    return out
 
 
 def _log_start(r: sim.Results) -> tuple[float, str]:
@@ -450,6 +498,42 @@ def _saturation(logged: np.ndarray, summary: dict[str, Any], pwm: bool) -> np.nd
     tol = 0.005 * (hi - lo)
     with np.errstate(invalid="ignore"):
         return (logged >= hi - tol) | (logged <= lo + tol)
+
+
+def _mode_panel(axes: _Axes, t: np.ndarray, a: dict[str, np.ndarray]) -> Any:
+    """Flight-mode bands (one colour a mode, its name on hover) over armed shading, from
+    vehicle_status; None when the log has none."""
+    from bokeh.models import ColumnDataSource, HoverTool
+
+    nav = a.get(replay_format.STATUS_NAV, np.full(len(t), np.nan))
+    arming = a.get(replay_format.STATUS_ARMING, np.full(len(t), np.nan))
+    modes = _runs_of(t, nav)
+    if not modes:
+        return None
+    p = _panel(axes, "flight mode", height=110, y_range=(0, 1))
+    p.yaxis.visible = False
+    armed = [[lo, hi] for lo, hi, v in _runs_of(t, arming) if v == ARMED]
+    _shade(p, armed, GREY, 0.15)
+    codes = sorted({v for *_, v in modes})
+    names = [NAV_STATES.get(int(v), f"nav_state {int(v)}") for *_, v in modes]
+    data = {
+        "left": [lo for lo, *_ in modes],
+        "right": [hi for _, hi, _ in modes],
+        "mode": names,
+        "color": [PALETTE[codes.index(v) % len(PALETTE)] for *_, v in modes],
+    }
+    bars = p.quad(
+        left="left",
+        right="right",
+        bottom=0.25,
+        top=0.75,
+        color="color",
+        alpha=0.6,
+        source=ColumnDataSource(data=data),
+    )
+    p.add_tools(HoverTool(renderers=[bars], tooltips=[("mode", "@mode")]))
+    p.title.text = "flight mode (vehicle_status.nav_state; grey: armed)"
+    return p
 
 
 def _replay_page(path: Path) -> str:
@@ -556,10 +640,20 @@ def _replay_page(path: Path) -> str:
     cmd_units = r.units.get(replay_format.COMMAND_LOGGED, "N")
     pwm = "PWM" in cmd_units
     pc = _panel(axes, f"motor command ({cmd_units})")
-    sat = _saturation(logged, s, pwm) if replay_format.COMMAND_LOGGED in a else None
-    if sat is not None and sat.any():
-        bands = intervals(t, np.asarray(sat.any(axis=1)))
-        _shade(pc, _merged(bands, duration / 2000), PALETTE[3], 0.2)
+    reported = _logged_saturation(a.get(replay_format.STATUS_SATURATION, np.full(len(t), np.nan)))
+    if reported is not None:
+        sat_rows = reported
+        notes.append("Saturation: PX4's multirotor_motor_limits (a motor at a limit).")
+    elif replay_format.COMMAND_LOGGED in a:
+        sat_rows = np.asarray(_saturation(logged, s, pwm).any(axis=1))
+        notes.append(
+            "Saturation: a logged command within 0.5 % of the config's limits "
+            "(the log has no multirotor_motor_limits)."
+        )
+    else:
+        sat_rows = np.zeros(len(t), dtype=bool)
+    if sat_rows.any():
+        _shade(pc, _merged(intervals(t, sat_rows), duration / 2000), PALETTE[3], 0.2)
     cmd_lines = []
     for i in range(m):
         src = _source(t, cmd=logged[:, i])
@@ -574,16 +668,13 @@ def _replay_page(path: Path) -> str:
             )
         )
     _hover(pc, axes, cmd_lines, [("command", f"@cmd{{0.0}} {cmd_units.split(' ')[0]}")])
-    pc.title.text = "motor commands (red bands: a command at its limit, saturated)"
-    notes.append(
-        "Saturation: a logged command within 0.5 % of the config's limits "
-        "(multirotor_motor_limits is not in the results file)."
-    )
+    pc.title.text = "motor commands (red bands: a motor at its limit, saturated)"
 
     # altitude and climb rate, attitude and body rates (measured, and the shown estimate)
     x = a[replay_format.MEASURED_X]
     x_key = replay_format.SMOOTHED_X if shown == "smoothed" else replay_format.ESTIMATE_X
     x_hat = a[x_key]
+    setpoint = a.get(replay_format.SETPOINT_X, np.full_like(x, np.nan))
     panels = [ph, pp, pr, pc]
     groups = (
         ("altitude h (m)", ((3, "h", 1.0),), "{0.00} m"),
@@ -616,13 +707,30 @@ def _replay_page(path: Path) -> str:
                 line_dash="dashed",
                 legend_label=f"{label} EKF",
             )
+            if np.isfinite(setpoint[:, col]).any():
+                src = _source(t, y=setpoint[:, col] * factor)
+                pg.line(
+                    "t",
+                    "y",
+                    source=src,
+                    color=c,
+                    line_width=0.8,
+                    line_dash="dotted",
+                    legend_label=f"{label} set-point",
+                )
         _hover(pg, axes, traces, [("logged", "@y" + fmt)])
-        pg.title.text = f"{ylabel.split(' (')[0]}: logged (solid) and {shown} EKF (dashed)"
+        pg.title.text = (
+            f"{ylabel.split(' (')[0]}: logged (solid), {shown} EKF (dashed), PX4 set-point "
+            "(dotted, where logged)"
+        )
         panels.append(pg)
-    notes.append(
-        "Not in the results file, so not shown: attitude and rate set-points, "
-        "flight-mode and arming bands (vehicle_status)."
-    )
+    if not np.isfinite(setpoint).any():
+        notes.append("The log has no set-points (vehicle_attitude/rates/local_position_setpoint).")
+    mode = _mode_panel(axes, t, a)
+    if mode is None:
+        notes.append("The log has no vehicle_status: no flight-mode or arming bands.")
+    else:
+        panels.append(mode)
 
     body = (
         f"<h1>quadcap replay: {html.escape(str(_replay_header(r, path, clock0)[0][1]))}</h1>"

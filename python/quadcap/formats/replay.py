@@ -15,6 +15,10 @@ HDF5, the simulation layout where it applies (quadcap.formats.simulation):
 /smoothed/P, rho_hat_fit, rho_hat_exact   the assessment at the smoothed estimate
 /command/f                 (N, m) rotor thrust commands from the logged ones, N
 /command/logged            (N, m) the logged commands (PWM us or normalised), attribute `topic`
+/setpoint/x                (N, 8) PX4's set-points in the state order, held (NaN: not logged)
+/status/nav_state, /status/arming_state   vehicle_status, held (NaN: not logged)
+/status/saturation         multirotor_motor_limits.saturation_status bits, held (NaN: not
+                           logged)
 /assessment/P, rho_hat_fit, rho_hat_exact
 root attributes            kind, config, quadcap_version, seed (-1), created, summary (JSON),
                            the log's identity as log_file, log_format, log_sys_name,
@@ -46,6 +50,9 @@ ESTIMATE_X, ESTIMATE_D, ESTIMATE_K = (
 COMMAND_F, COMMAND_LOGGED = simulation.COMMAND_F, "command/logged"
 P, RHO_FIT, RHO_EXACT = simulation.P, simulation.RHO_FIT, simulation.RHO_EXACT
 ESTIMATE_K_STD = "estimate/k_std"
+SETPOINT_X = "setpoint/x"
+STATUS_NAV, STATUS_ARMING = "status/nav_state", "status/arming_state"
+STATUS_SATURATION = "status/saturation"
 ESTIMATE_INNOVATION = "estimate/innovation"
 ESTIMATE_INNOVATION_VARIANCE = "estimate/innovation_variance"
 SMOOTHED_X, SMOOTHED_D, SMOOTHED_K = "smoothed/x", "smoothed/d", "smoothed/k"

@@ -89,6 +89,9 @@ class Series:
             "k_std": "1 (standard deviation of rotor health)",
             "innovation": ", ".join(STATE_UNITS),
             "innovation_variance": ", ".join(f"({u})^2" for u in STATE_UNITS),
+            "nav_state": "1 (PX4 vehicle_status.nav_state)",
+            "arming_state": "1 (PX4 vehicle_status.arming_state)",
+            "saturation": "1 (PX4 multirotor_motor_limits.saturation_status bits)",
         }
         self.time = t
         self.datasets: dict[str, Any] = {}
@@ -196,7 +199,16 @@ class Results:
     assessment: dict[str, Any]  # /assessment attributes
 
 
-GROUPS = ("truth", "measured", "estimate", "smoothed", "command", "assessment")
+GROUPS = (
+    "truth",
+    "measured",
+    "estimate",
+    "smoothed",
+    "command",
+    "assessment",
+    "setpoint",
+    "status",
+)
 # (estimate, truth) pairs whose difference an envelope keeps too (a replay's truth: measured/x).
 ERRORS = ((ESTIMATE_X, TRUTH_X), (ESTIMATE_K, TRUTH_K), (ESTIMATE_X, "measured/x"))
 BLOCK_ROWS = 1 << 15  # rows read at a time for an envelope
