@@ -1,7 +1,7 @@
 # A hexacopter assessment scenario: the Du PNPNPN hexacopter (Du, Quan, Yang, Cai, JGCD 2015;
 # docs/method.md §2) under the paper's PD controller and noise, with rotor 1 wearing out from t = 1 s.
 # For more than four rotors k_hat comes from a bounded least-squares fit with a tie-breaker
-# (README, Method notes). PNPNPN cannot hover with a rotor failed: its ACAI falls with k_1 and
+# (docs/method.md §5.2). PNPNPN cannot hover with a rotor failed: its ACAI falls with k_1 and
 # reaches 0 only at k_1 = 0, while the PD controller's pitch error grows (P reaches 0 first).
 airframe:
   name: hexa-pnpnpn
@@ -47,8 +47,8 @@ faults:
 
 assessment:
   # rho_T (T = 0.8 s, N = 8 steps, as configs/paper.yaml), exact at k_hat every step: the
-  # 88,792-row facet table is evaluated from a few certified candidate rows per step (README,
-  # Method notes), so P divides a state norm by a state-space radius.
+  # 88,792-row facet table is evaluated from a few certified candidate rows per step
+  # (docs/method.md §4.4), so P divides a state norm by a state-space radius.
   measure: recovery
   T: 0.8               # s
   N: 8

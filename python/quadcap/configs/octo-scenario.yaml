@@ -1,7 +1,7 @@
 # An octocopter assessment scenario: eight of the Du hexacopter's rotors on a ring, spins
 # PNPNPNPN (preset octo; docs/method.md §2), under the paper's PD controller and noise, with
 # rotor 1 wearing out from t = 1 s. k_hat comes from the bounded least-squares fit with a
-# tie-breaker (README, Method notes).
+# tie-breaker (docs/method.md §5.2).
 airframe:
   preset: octo         # Du mass, inertia and rotors; rotor i at (i-1)*45 deg
 
@@ -37,7 +37,7 @@ assessment:
   # rho_T with T = 0.8 s as configs/paper.yaml but N = 4 steps (nested in N = 8): the N = 4 table
   # has 48,968 rows, the N = 8 one 12.07 million (1.6 GB of rows, about 30 s to build), and a
   # full pass over it, which the certified evaluation needs each time k_hat leaves its largest
-  # box (about 5 times per run), reads all of it (README, Method notes: facet tables).
+  # box (about 5 times per run), reads all of it (docs/method.md §4.4).
   measure: recovery
   T: 0.8               # s
   N: 4

@@ -8,8 +8,9 @@
   so netCDF tools and xarray (engine h5netcdf) see `time` as a coordinate. Column names of a
   matrix are a second dimension scale of strings (`state`, `rotor`, `channel`, ...). Time
   series are chunked and grow along time: a long run streams to its file a stretch at a time.
-- Datasets carry a `units` attribute. No compression filter: measured on the 60 s paper scenario,
-  gzip made the file 2.6x smaller but took 8x the simulation time to write (README, Method notes).
+- Datasets carry a `units` attribute. No compression filter: gzip and lzf make the file smaller
+  but take several times the simulation time to write (docs/method.md §10.4,
+  benchmarks/bench_write.py).
 """
 
 from __future__ import annotations
