@@ -70,7 +70,7 @@ class FilterpyLoop(Reference):
             ekf.predict(self.bf @ f_c)
             ekf.update(y.reshape(8, 1), HJacobian=lambda _x: h, Hx=lambda xa: xa[:8])
             xa = ekf.x.ravel()
-            k_hat = self.rotor_health(k_hat, xa[8:], f_c)
+            k_hat = self.rotor_health(k_hat, xa[8:], f_c, ekf.P[8:, 8:])
             out.append(self.assess(xa, k_hat))
         return out
 
