@@ -442,8 +442,10 @@ def utc_start(
     if not fixed.size:
         return None
     start = (utc[fixed[0]] - (boot[fixed[0]] - log_start_us)) / 1e6
-    return datetime.fromtimestamp(start, tz=timezone.utc).replace(tzinfo=None).isoformat(
-        timespec="seconds"
+    return (
+        datetime.fromtimestamp(start, tz=timezone.utc)
+        .replace(tzinfo=None)
+        .isoformat(timespec="seconds")
     )
 
 
