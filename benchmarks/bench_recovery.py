@@ -99,7 +99,7 @@ def loop_margin() -> None:
         runs = [_core.ScenarioRun(spec, 1, profile=True).advance(spec.steps) for _ in range(3)]
         run = min(runs, key=lambda r: r.profile.margin)
         k_hat = np.asarray(run.k_hat)
-        table = spec.margin
+        table = spec.assessment.margin
         picks = k_hat[:: max(1, len(k_hat) // 200)]
         full = best(lambda t=table, p=picks: [t.margin(k) for k in p], 2) / len(picks)
         p = run.profile

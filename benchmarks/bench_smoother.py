@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 from long_log import arguments, long_log  # first: puts tests/ on the path
-from quadcap import _core, flightlog, replay
+from quadcap import _core, flightlog, replay, specs
 from quadcap.formats import replay as fmt
 from reference_loop import Reference
 from reference_replay import replay_reference, rts
@@ -60,7 +60,7 @@ def main() -> None:
     n = min(args.baseline_steps, steps)
     ref_run = replay_reference(p, flight.x[:n], flight.f[:n], flight.dt)
     ref = Reference(config.airframe, p)
-    q, r_d = replay.per_step_tuning(config, flight.dt)
+    q, r_d = specs.per_step_tuning(config, flight.dt)
     ref.qd = np.concatenate([np.zeros(4), q, r_d])
     xs = np.hstack([ref_run["x_hat"], ref_run["d_hat"]])
     u_c = flight.f[:n] @ ref.bf.T

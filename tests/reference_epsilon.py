@@ -51,7 +51,7 @@ def initial_error(seed: int, trial: int, radius: float) -> np.ndarray:
 def control(p, x: np.ndarray) -> np.ndarray:
     """The PD of docs/method.md §7 or u = feed-forward - K e, both with the tilt-compensated m g."""
     tilt = max(np.cos(x[0]) * np.cos(x[1]), TILT_FLOOR)
-    hover = p.mass * p.gravity / tilt
+    hover = p.airframe.mass * p.airframe.gravity / tilt
     if p.controller == "lqr":
         e = x.copy()
         e[2], e[3] = wrap(x[2] - p.psi_ref), x[3] - p.h_ref
@@ -73,15 +73,16 @@ def trial(p, e0: np.ndarray) -> tuple[np.ndarray, bool]:
     """(final error, crashed) of one trial of a `quadcap.epsilon.TrialProblem`."""
     x_ref = np.zeros(8)
     x_ref[2], x_ref[3] = p.psi_ref, p.h_ref
-    pinv = np.linalg.pinv(p.B_f)
+    af = p.airframe
+    pinv = np.linalg.pinv(af.B_f)
     x = x_ref + e0
     crashed = False
     for _ in range(round(p.horizon / p.dt)):
-        f = np.clip(pinv @ control(p, x), p.f_min, p.f_max)
-        u = p.B_f @ f
+        f = np.clip(pinv @ control(p, x), af.f_min, af.f_max)
+        u = af.B_f @ f
 
         def rate(y: np.ndarray, u: np.ndarray = u) -> np.ndarray:
-            return derivative(y, u, p.mass, p.gravity, p.inertia)
+            return derivative(y, u, af.mass, af.gravity, af.inertia)
 
         k1 = rate(x)
         k2 = rate(x + 0.5 * p.dt * k1)

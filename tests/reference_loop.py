@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from quadcap.airframe import Airframe
-from quadcap.scenario import Plan, health_schedules
+from quadcap.scenario import health_schedules
+from quadcap.specs import Plan, per_step_tuning
 from scipy.optimize import lsq_linear
 
 TILT_FLOOR = 0.1
@@ -80,7 +81,7 @@ class Reference:
         self.m = af.rotor_count
         self.pinv = np.linalg.pinv(self.bf)
         self.kp, self.kd = c.controller.gains[:, 0], c.controller.gains[:, 1]
-        q, r_d = c.estimator.per_step(c.sim.dt)
+        q, r_d = per_step_tuning(c, c.sim.dt)
         self.qd = np.concatenate([np.zeros(4), q, r_d])
         self.r = c.estimator.r
         self.p0 = np.diag(c.estimator.p0)

@@ -7,8 +7,8 @@ the standard deviation of k_hat from the covariance of d."""
 from __future__ import annotations
 
 import numpy as np
-from quadcap.replay import per_step_tuning
 from quadcap.scenario import Plan
+from quadcap.specs import per_step_tuning
 from reference_loop import Reference, jacobian
 from scipy.linalg import sqrtm
 

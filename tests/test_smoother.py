@@ -191,7 +191,7 @@ def linear_gaussian(seed: int, steps: int = 1500, dt: float = 0.004):
     tuning = _core.EkfTuning()
     tuning.process, tuning.fault, tuning.measurement = q, r_d, r
     tuning.initial = np.concatenate([r, np.full(4, 1e-2)])
-    spec.ekf = tuning
+    spec.assessment.ekf = tuning
     return spec, np.array(measured), np.array(thrust), np.array(truth), ref
 
 
@@ -205,7 +205,8 @@ def ref_derivative(ref: Reference, x: np.ndarray, u: np.ndarray) -> np.ndarray:
 def gaussian_log():
     spec, measured, thrust, truth, ref = linear_gaussian(seed=3)
     # The truth's d differs from d_hat = 0 at the start: let P0 say so.
-    spec.ekf.initial = np.concatenate([spec.ekf.measurement, np.square(truth[0, 8:]) + 1e-2])
+    tuning = spec.assessment.ekf
+    tuning.initial = np.concatenate([tuning.measurement, np.square(truth[0, 8:]) + 1e-2])
     return spec, measured, thrust, truth, ref, _core.run_replay(spec, measured, thrust)
 
 

@@ -12,10 +12,7 @@ void bind_montecarlo(py::module_& m) {
 
     py::class_<EpsilonSpec>(m, "EpsilonSpec")
         .def(py::init<>())
-        .def_readwrite("body", &EpsilonSpec::body)
-        .def_readwrite("B_f", &EpsilonSpec::B_f)
-        .def_readwrite("f_min", &EpsilonSpec::f_min)
-        .def_readwrite("f_max", &EpsilonSpec::f_max)
+        .def_readwrite("actuation", &EpsilonSpec::actuation)
         .def_readwrite("controller", &EpsilonSpec::controller)
         .def_readwrite("gains", &EpsilonSpec::gains)
         .def_readwrite("lqr_gain", &EpsilonSpec::lqr_gain)

@@ -13,24 +13,11 @@ using namespace quadcap;
 void bind_replay(py::module_& m) {
     py::class_<ReplaySpec>(m, "ReplaySpec")
         .def(py::init<>())
-        .def_readwrite("body", &ReplaySpec::body)
-        .def_readwrite("B_f", &ReplaySpec::B_f)
-        .def_readwrite("f_min", &ReplaySpec::f_min)
-        .def_readwrite("f_max", &ReplaySpec::f_max)
+        .def_readwrite("actuation", &ReplaySpec::actuation)
         .def_readwrite("dt", &ReplaySpec::dt)
-        .def_readwrite("ekf", &ReplaySpec::ekf)
-        .def_readwrite("guard_fraction", &ReplaySpec::guard_fraction)
-        .def_readwrite("tie_break", &ReplaySpec::tie_break)
-        .def_readwrite("fit", &ReplaySpec::fit)
-        .def_readwrite("epsilon", &ReplaySpec::epsilon)
-        .def_readwrite("capability_from_exact", &ReplaySpec::capability_from_exact)
+        .def_readwrite("assessment", &ReplaySpec::assessment)
         .def_readwrite("smooth", &ReplaySpec::smooth,
                        "Also the fixed-interval smoothed estimate (False: those series are empty)")
-        .def_property(
-            "margin",
-            [](const ReplaySpec& s) { return std::const_pointer_cast<FacetTable>(s.margin); },
-            [](ReplaySpec& s, std::shared_ptr<FacetTable> table) { s.margin = std::move(table); },
-            "FacetTable of the exact margin (None: no exact margin)")
         .def("validate", &ReplaySpec::validate);
     py::class_<ReplayResult>(m, "ReplayResult")
         .def_readonly("x_hat", &ReplayResult::x_hat)

@@ -1,6 +1,5 @@
 // Registration only: the scenario spec, the 1 kHz assessment loop (a run that advances a stretch
-// of steps at a time) and its parts (logic in dynamics.hpp, controller.hpp, ekf.hpp,
-// scenario.hpp).
+// of steps at a time) and its fault schedules (logic in scenario.hpp).
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -13,12 +12,6 @@ namespace py = pybind11;
 using namespace quadcap;
 
 void bind_scenario(py::module_& m) {
-    py::class_<EkfTuning>(m, "EkfTuning")
-        .def(py::init<>())
-        .def_readwrite("process", &EkfTuning::process)
-        .def_readwrite("fault", &EkfTuning::fault)
-        .def_readwrite("measurement", &EkfTuning::measurement)
-        .def_readwrite("initial", &EkfTuning::initial);
     py::class_<HealthSchedule>(m, "HealthSchedule")
         .def(py::init<>())
         .def(py::init([](std::vector<double> t, std::vector<double> k) {
@@ -28,25 +21,9 @@ void bind_scenario(py::module_& m) {
         .def_readwrite("times", &HealthSchedule::times)
         .def_readwrite("health", &HealthSchedule::health)
         .def("at", &HealthSchedule::at, py::arg("t"));
-    py::enum_<FitFamily>(m, "FitFamily")
-        .value("quadratic", FitFamily::quadratic)
-        .value("double_exponential", FitFamily::double_exponential)
-        .value("fourier2", FitFamily::fourier2)
-        .value("multilinear", FitFamily::multilinear);
-    py::class_<RhoFit>(m, "RhoFit")
-        .def(py::init<>())
-        .def_readwrite("family", &RhoFit::family)
-        .def_readwrite("coefficients", &RhoFit::coefficients)
-        .def_readwrite("grid", &RhoFit::grid)
-        .def_readwrite("values", &RhoFit::values)
-        .def("__call__", &RhoFit::operator(), py::arg("tau"))
-        .def("at", [](const RhoFit& f, const Eigen::VectorXd& k) { return f.at(k); }, py::arg("k"));
     py::class_<ScenarioSpec>(m, "ScenarioSpec")
         .def(py::init<>())
-        .def_readwrite("body", &ScenarioSpec::body)
-        .def_readwrite("B_f", &ScenarioSpec::B_f)
-        .def_readwrite("f_min", &ScenarioSpec::f_min)
-        .def_readwrite("f_max", &ScenarioSpec::f_max)
+        .def_readwrite("actuation", &ScenarioSpec::actuation)
         .def_readwrite("gains", &ScenarioSpec::gains)
         .def_readwrite("reference", &ScenarioSpec::reference)
         .def_readwrite("controller", &ScenarioSpec::controller)
@@ -56,20 +33,10 @@ void bind_scenario(py::module_& m) {
         .def_readwrite("initial_state", &ScenarioSpec::initial_state)
         .def_readwrite("process_density", &ScenarioSpec::process_density)
         .def_readwrite("measurement_variance", &ScenarioSpec::measurement_variance)
-        .def_readwrite("ekf", &ScenarioSpec::ekf)
+        .def_readwrite("assessment", &ScenarioSpec::assessment)
         .def_readwrite("faults", &ScenarioSpec::faults)
-        .def_readwrite("guard_fraction", &ScenarioSpec::guard_fraction)
-        .def_readwrite("tie_break", &ScenarioSpec::tie_break)
-        .def_readwrite("fit", &ScenarioSpec::fit)
-        .def_readwrite("epsilon", &ScenarioSpec::epsilon)
-        .def_readwrite("capability_from_exact", &ScenarioSpec::capability_from_exact)
         .def_readwrite("attitude_limit", &ScenarioSpec::attitude_limit)
         .def_readwrite("ground", &ScenarioSpec::ground)
-        .def_property(
-            "margin",
-            [](const ScenarioSpec& s) { return std::const_pointer_cast<FacetTable>(s.margin); },
-            [](ScenarioSpec& s, std::shared_ptr<FacetTable> table) { s.margin = std::move(table); },
-            "FacetTable of the exact margin (None: no exact margin)")
         .def_property_readonly("steps", &ScenarioSpec::steps)
         .def("validate", &ScenarioSpec::validate);
 

@@ -8,6 +8,8 @@ void bind_bounded_lsq(py::module_& m);
 void bind_recovery(py::module_& m);
 void bind_facet_table(py::module_& m);
 void bind_controller(py::module_& m);
+void bind_actuation(py::module_& m);
+void bind_assessment(py::module_& m);
 void bind_scenario(py::module_& m);
 void bind_montecarlo(py::module_& m);
 void bind_replay(py::module_& m);
@@ -21,6 +23,8 @@ PYBIND11_MODULE(_core, m) {
     bind_recovery(m);
     bind_facet_table(m);
     bind_controller(m);
+    bind_actuation(m);
+    bind_assessment(m);
     bind_scenario(m);
     bind_montecarlo(m);
     bind_replay(m);

@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <cstring>
 
+#include "quadcap/attainable_set.hpp"
 #include "quadcap/cancel.hpp"
-#include "quadcap/controllability.hpp"
 #include "quadcap/recovery.hpp"
 
 namespace quadcap {
@@ -54,10 +54,6 @@ struct RowCollector {
         }
     }
 };
-
-Matrix attainable_generators(const Matrix& bf, const Vector& f_min, const Vector& f_max) {
-    return bf * (0.5 * (f_max - f_min)).asDiagonal();
-}
 
 std::vector<int> identity_rotors(Eigen::Index m) {
     std::vector<int> r(m);

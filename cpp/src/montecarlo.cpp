@@ -19,8 +19,8 @@ class ClosedLoop {
 public:
     explicit ClosedLoop(const EpsilonSpec& spec)
         : spec_(spec),
-          bf_(spec.B_f),
-          allocator_(bf_, RotorVector(spec.f_min), RotorVector(spec.f_max)),
+          bf_(spec.actuation.B_f),
+          allocator_(bf_, RotorVector(spec.actuation.f_min), RotorVector(spec.actuation.f_max)),
           steps_(spec.steps()) {
         x_ref_(2) = spec.reference.psi;
         x_ref_(3) = spec.reference.h;
@@ -28,15 +28,16 @@ public:
 
     TrialOutcome run(const State& e0) const {
         const EpsilonSpec& s = spec_;
+        const RigidBody& body = s.actuation.body;
         State x = x_ref_ + e0;
         RotorVector f(bf_.cols());
         TrialOutcome out;
         for (int i = 0; i < steps_; ++i) {
             const Control u_c =
-                hover_control(s.body, s.controller, s.gains, s.lqr_gain, s.reference, x);
+                hover_control(body, s.controller, s.gains, s.lqr_gain, s.reference, x);
             allocator_.allocate(u_c, f);
             const Control u = bf_ * f;
-            x = rk4_step(s.body, x, u, s.dt);
+            x = rk4_step(body, x, u, s.dt);
             if (!x.allFinite() || std::abs(x(0)) > s.attitude_limit ||
                 std::abs(x(1)) > s.attitude_limit) {
                 out.crashed = true;
@@ -69,7 +70,7 @@ State initial_error(std::uint64_t seed, std::uint64_t trial, double radius) {
 int EpsilonSpec::steps() const { return static_cast<int>(std::llround(horizon / dt)); }
 
 void EpsilonSpec::validate() const {
-    check_actuation(B_f, f_min, f_max);
+    actuation.validate();
     if (!(dt > 0.0)) throw std::invalid_argument("dt: must be > 0");
     if (!(horizon > 0.0)) throw std::invalid_argument("horizon: must be > 0");
     if (!(horizon / dt < 2e9)) throw std::invalid_argument("horizon: more than 2e9 steps");
@@ -78,8 +79,6 @@ void EpsilonSpec::validate() const {
         throw std::invalid_argument("radius: must be a finite number > 0");
     if (!(tolerance > 0.0)) throw std::invalid_argument("tolerance: must be > 0");
     if (!(attitude_limit > 0.0)) throw std::invalid_argument("attitude_limit: must be > 0");
-    if (!(body.mass > 0.0) || !(body.inertia.minCoeff() > 0.0))
-        throw std::invalid_argument("body: mass and inertia must be > 0");
 }
 
 TrialOutcome run_trial(const EpsilonSpec& spec, const State& e0) {

@@ -9,14 +9,9 @@
 namespace quadcap {
 
 void ReplaySpec::validate() const {
-    check_actuation(B_f, f_min, f_max);
+    actuation.validate();
     if (!(dt > 0.0)) throw std::invalid_argument("dt: must be > 0");
-    if (!(epsilon > 0.0)) throw std::invalid_argument("epsilon: must be > 0");
-    if (!(body.mass > 0.0) || !(body.inertia.minCoeff() > 0.0))
-        throw std::invalid_argument("body: mass and inertia must be > 0");
-    fit.validate(rotors());
-    if (capability_from_exact && !margin)
-        throw std::invalid_argument("margin: P from the exact margin needs a facet table");
+    assessment.validate(rotors());
 }
 
 namespace {
@@ -89,16 +84,11 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     out.innovation_variance.resize(n, 8);
     std::vector<FilterRecord> records(spec.smooth ? static_cast<std::size_t>(n) : 0);
 
-    const Effectiveness bf = spec.B_f;
-    auto make_assessment = [&]() {
-        return FaultAssessment(spec.body, bf, spec.f_max, spec.ekf, spec.dt, spec.guard_fraction,
-                               spec.tie_break, spec.fit, spec.margin, spec.epsilon,
-                               spec.capability_from_exact);
-    };
-    FaultAssessment assessment = make_assessment();
+    const Effectiveness bf = spec.actuation.B_f;
+    FaultAssessment assessment(spec.actuation, spec.assessment, spec.dt);
     assessment.reset(measured.row(0).transpose());
     const Eigen::Matrix4d tuned = assessment.filter_model().fault_walk();
-    const RotorWalk rotor_walk(bf, spec.ekf.fault);
+    const RotorWalk rotor_walk(bf, spec.assessment.ekf.fault);
     if (walk.rows() != 0 && !rotor_walk.defined())
         throw std::invalid_argument("walk: needs B_f B_f^T invertible");
     auto assess = [&](Eigen::Index row) {
@@ -176,7 +166,7 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     smooth(assessment.filter_model(), records);
     // The assessment at the smoothed estimate: a second FaultAssessment for its own k series
     // (the fit's warm start and tie-break follow the smoothed d) and margin evaluator.
-    FaultAssessment smoothed = make_assessment();
+    FaultAssessment smoothed(spec.actuation, spec.assessment, spec.dt);
     smoothed.reset(records[0].estimate.head<8>());
     for (Eigen::Index j = 0; j < rows; ++j) {
         if ((j & 1023) == 1023) cancel::check();

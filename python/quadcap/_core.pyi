@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['CertifiedMargin', 'ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FitFamily', 'HealthSchedule', 'HoverReference', 'PdGains', 'ReplayResult', 'ReplaySpec', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioRun', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'binomial', 'box_qp', 'cancel', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'progress', 'recovery_degree', 'recovery_zonotope', 'reset_cancel', 'rk4_step', 'run_replay', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
+__all__: list[str] = ['Actuation', 'AssessmentSettings', 'CertifiedMargin', 'ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FitFamily', 'HealthSchedule', 'HoverReference', 'MAX_ROTORS', 'PdGains', 'ReplayResult', 'ReplaySpec', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioRun', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'binomial', 'box_qp', 'cancel', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'progress', 'recovery_degree', 'recovery_zonotope', 'reset_cancel', 'rk4_step', 'run_replay', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
 class FacetTable:
     """
     Exact margins under rotor damage k in [0, 1]^m (docs/method.md §4.4; rotor i's column
@@ -208,6 +208,33 @@ class ControllerType:
     @property
     def value(self) -> int:
         ...
+class Actuation:
+    body: RigidBody
+    def __init__(self) -> None:
+        ...
+    def validate(self) -> None:
+        ...
+    @property
+    def B_f(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @B_f.setter
+    def B_f(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"]) -> None:
+        ...
+    @property
+    def f_max(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @f_max.setter
+    def f_max(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
+        ...
+    @property
+    def f_min(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @f_min.setter
+    def f_min(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
+        ...
+    @property
+    def rotors(self) -> int:
+        ...
 class EkfTuning:
     def __init__(self) -> None:
         ...
@@ -234,27 +261,6 @@ class EkfTuning:
         ...
     @process.setter
     def process(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 1]"]) -> None:
-        ...
-class HealthSchedule:
-    @typing.overload
-    def __init__(self) -> None:
-        ...
-    @typing.overload
-    def __init__(self, times: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], health: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
-        ...
-    def at(self, t: typing.SupportsFloat | typing.SupportsIndex) -> float:
-        ...
-    @property
-    def health(self) -> list[float]:
-        ...
-    @health.setter
-    def health(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
-        ...
-    @property
-    def times(self) -> list[float]:
-        ...
-    @times.setter
-    def times(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
         ...
 class FitFamily:
     """
@@ -333,23 +339,70 @@ class RhoFit:
     @values.setter
     def values(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
         ...
-class ScenarioSpec:
-    body: RigidBody
+class AssessmentSettings:
     capability_from_exact: bool
-    controller: ControllerType
     ekf: EkfTuning
     fit: RhoFit
+    def __init__(self) -> None:
+        ...
+    def validate(self, rotors: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def epsilon(self) -> float:
+        ...
+    @epsilon.setter
+    def epsilon(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def guard_fraction(self) -> float:
+        ...
+    @guard_fraction.setter
+    def guard_fraction(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def margin(self) -> FacetTable:
+        """
+        FacetTable of the exact margin (None: no exact margin)
+        """
+    @margin.setter
+    def margin(self, arg1: FacetTable) -> None:
+        ...
+    @property
+    def tie_break(self) -> float:
+        ...
+    @tie_break.setter
+    def tie_break(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+class HealthSchedule:
+    @typing.overload
+    def __init__(self) -> None:
+        ...
+    @typing.overload
+    def __init__(self, times: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], health: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+    def at(self, t: typing.SupportsFloat | typing.SupportsIndex) -> float:
+        ...
+    @property
+    def health(self) -> list[float]:
+        ...
+    @health.setter
+    def health(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def times(self) -> list[float]:
+        ...
+    @times.setter
+    def times(self, arg0: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+class ScenarioSpec:
+    actuation: Actuation
+    assessment: AssessmentSettings
+    controller: ControllerType
     gains: PdGains
     reference: HoverReference
     def __init__(self) -> None:
         ...
     def validate(self) -> None:
-        ...
-    @property
-    def B_f(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
-        ...
-    @B_f.setter
-    def B_f(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"]) -> None:
         ...
     @property
     def attitude_limit(self) -> float:
@@ -370,24 +423,6 @@ class ScenarioSpec:
     def duration(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
-    def epsilon(self) -> float:
-        ...
-    @epsilon.setter
-    def epsilon(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
-        ...
-    @property
-    def f_max(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
-        ...
-    @f_max.setter
-    def f_max(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
-        ...
-    @property
-    def f_min(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
-        ...
-    @f_min.setter
-    def f_min(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
-        ...
-    @property
     def faults(self) -> list[HealthSchedule]:
         ...
     @faults.setter
@@ -400,12 +435,6 @@ class ScenarioSpec:
     def ground(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
-    def guard_fraction(self) -> float:
-        ...
-    @guard_fraction.setter
-    def guard_fraction(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
-        ...
-    @property
     def initial_state(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"]:
         ...
     @initial_state.setter
@@ -416,14 +445,6 @@ class ScenarioSpec:
         ...
     @lqr_gain.setter
     def lqr_gain(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 8]"]) -> None:
-        ...
-    @property
-    def margin(self) -> FacetTable:
-        """
-        FacetTable of the exact margin (None: no exact margin)
-        """
-    @margin.setter
-    def margin(self, arg1: FacetTable) -> None:
         ...
     @property
     def measurement_variance(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"]:
@@ -439,12 +460,6 @@ class ScenarioSpec:
         ...
     @property
     def steps(self) -> int:
-        ...
-    @property
-    def tie_break(self) -> float:
-        ...
-    @tie_break.setter
-    def tie_break(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
 class StepProfile:
     @property
@@ -538,19 +553,13 @@ class ScenarioRun:
     def steps_done(self) -> int:
         ...
 class EpsilonSpec:
-    body: RigidBody
+    actuation: Actuation
     controller: ControllerType
     gains: PdGains
     reference: HoverReference
     def __init__(self) -> None:
         ...
     def validate(self) -> None:
-        ...
-    @property
-    def B_f(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
-        ...
-    @B_f.setter
-    def B_f(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"]) -> None:
         ...
     @property
     def attitude_limit(self) -> float:
@@ -563,18 +572,6 @@ class EpsilonSpec:
         ...
     @dt.setter
     def dt(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
-        ...
-    @property
-    def f_max(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
-        ...
-    @f_max.setter
-    def f_max(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
-        ...
-    @property
-    def f_min(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
-        ...
-    @f_min.setter
-    def f_min(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
         ...
     @property
     def horizon(self) -> float:
@@ -633,19 +630,11 @@ class TrialBatch:
     def successes(self) -> int:
         ...
 class ReplaySpec:
-    body: RigidBody
-    capability_from_exact: bool
-    ekf: EkfTuning
-    fit: RhoFit
+    actuation: Actuation
+    assessment: AssessmentSettings
     def __init__(self) -> None:
         ...
     def validate(self) -> None:
-        ...
-    @property
-    def B_f(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
-        ...
-    @B_f.setter
-    def B_f(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"]) -> None:
         ...
     @property
     def dt(self) -> float:
@@ -654,50 +643,12 @@ class ReplaySpec:
     def dt(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
-    def epsilon(self) -> float:
-        ...
-    @epsilon.setter
-    def epsilon(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
-        ...
-    @property
-    def f_max(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
-        ...
-    @f_max.setter
-    def f_max(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
-        ...
-    @property
-    def f_min(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
-        ...
-    @f_min.setter
-    def f_min(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]) -> None:
-        ...
-    @property
-    def guard_fraction(self) -> float:
-        ...
-    @guard_fraction.setter
-    def guard_fraction(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
-        ...
-    @property
-    def margin(self) -> FacetTable:
-        """
-        FacetTable of the exact margin (None: no exact margin)
-        """
-    @margin.setter
-    def margin(self, arg1: FacetTable) -> None:
-        ...
-    @property
     def smooth(self) -> bool:
         """
         Also the fixed-interval smoothed estimate (False: those series are empty)
         """
     @smooth.setter
     def smooth(self, arg0: bool) -> None:
-        ...
-    @property
-    def tie_break(self) -> float:
-        ...
-    @tie_break.setter
-    def tie_break(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
 class ReplayResult:
     @property
@@ -811,3 +762,4 @@ def zonotope_margin(generators: typing.Annotated[numpy.typing.ArrayLike, numpy.f
     """
     Toolbox-convention margin of point in the zonotope centre + generators [-1, 1]^M.
     """
+MAX_ROTORS: int = 16

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from quadcap import _core
 from quadcap.airframe import CHANNELS, STATES, Airframe, Rotor
 from quadcap.schema import (
     CONFIG_SUFFIX,
@@ -160,7 +161,7 @@ PRESET_NOTES = {
     "coaxial-y6": "Three arms, the first in front, two rotors of opposite spin on each "
     "(rotors 1 and 2 in front).",
 }
-MAX_ROTORS = 16
+MAX_ROTORS = _core.MAX_ROTORS  # cpp/include/quadcap/rotor_limit.hpp
 
 ROTOR = Table(
     "rotor",
@@ -574,11 +575,6 @@ class Estimator:
     guard: float  # fraction of f_max below which k_hat_i holds
     tie_break: float  # N
     r_from_log: bool = False  # R not given: a replay estimates it from the log (r the start)
-
-    def per_step(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """(Q, R_d) as per-step variances."""
-        scale = dt if self.tuning == "spectral" else 1.0
-        return self.q * scale, self.r_d * scale
 
 
 TRUTH_NOISE = Table(

@@ -17,7 +17,8 @@ Trial i's random numbers depend on (seed, i) only (C++ `TrialRandom`), so the tr
 into any chunks and run on any number of threads, locally or on a Dask cluster
 (`scheduler=ADDRESS`, optional extra `quadcap[dask]`), with bit-identical results.
 
-Data flow: config -> `TrialProblem` (plain arrays, picklable for Dask) -> `_core.EpsilonSpec` ->
+Data flow: config -> `TrialProblem` (plain data, picklable for Dask) -> `_core.EpsilonSpec`
+(its actuation from `quadcap.specs`) ->
 C++ batches (GIL released) -> arrays -> summary / HDF5.
 """
 
@@ -42,6 +43,7 @@ from quadcap.config import CONTROLLERS, MAX_RHO, Config, TrialSettings
 from quadcap.controller import lqr_gain, weights_or_default
 from quadcap.formats import epsilon as epsilon_format
 from quadcap.schema import SEED_LIMIT, ConfigError, check_number, memory_limit
+from quadcap.specs import actuation
 
 DEFAULT_TRIALS = TrialSettings.trials
 DEFAULT_CONFIDENCE = 0.95
@@ -79,15 +81,9 @@ def wilson_interval(
 
 @dataclass(frozen=True)
 class TrialProblem:
-    """Everything a trial needs, as plain numbers and arrays (picklable for Dask workers)."""
+    """Everything a trial needs, as plain data (picklable for Dask workers)."""
 
-    airframe: str
-    mass: float
-    gravity: float
-    inertia: tuple[float, float, float]
-    B_f: np.ndarray  # noqa: N815 - the field's name
-    f_min: np.ndarray
-    f_max: np.ndarray
+    airframe: Airframe  # the healthy airframe
     controller: str  # "pd" or "lqr"
     pd_gains: np.ndarray  # 4 x 2, [kp, kd] per channel [T, L, M, N]
     lqr_gain: np.ndarray  # 4 x 8 (zeros for the PD)
@@ -101,10 +97,7 @@ class TrialProblem:
 
     def spec(self) -> Any:
         spec = _core.EpsilonSpec()
-        body = _core.RigidBody()
-        body.mass, body.gravity, body.inertia = self.mass, self.gravity, self.inertia
-        spec.body = body
-        spec.B_f, spec.f_min, spec.f_max = self.B_f, self.f_min, self.f_max
+        spec.actuation = actuation(self.airframe)
         spec.controller = getattr(_core.ControllerType, self.controller)
         gains = _core.PdGains()
         gains.kp, gains.kd = self.pd_gains[:, 0], self.pd_gains[:, 1]
@@ -208,13 +201,7 @@ def trial_problem(
         w = weights_or_default(af, ctl.lqr)
         gain = lqr_gain(af, w.q, w.r)
     problem = TrialProblem(
-        airframe=af.name,
-        mass=af.mass,
-        gravity=af.gravity,
-        inertia=af.inertia,
-        B_f=af.B_f,
-        f_min=af.f_min,
-        f_max=af.f_max,
+        airframe=af,
         controller=controller,
         pd_gains=ctl.gains,
         lqr_gain=gain,
@@ -397,7 +384,7 @@ def summarise(run: EpsilonRun) -> dict[str, Any]:
         "successes": successes,
         "crashed": int(run.array("crashed").sum()),
         "seed": run.seed,
-        "airframe": p.airframe,
+        "airframe": p.airframe.name,
         "controller": p.controller,
         "rho": p.rho,
         "rho_source": run.rho_source,
@@ -441,7 +428,7 @@ def write_epsilon(run: EpsilonRun, path: str | Path, config_text: str) -> None:
         arrays={name: run.array(name) for name in epsilon_format.ARRAYS},
         summary=run.summary,
         settings={
-            "airframe": p.airframe,
+            "airframe": p.airframe.name,
             "controller": p.controller,
             "horizon_s": p.horizon,
             "dt_s": p.dt,

@@ -1,7 +1,8 @@
 """Replay of recorded PX4 flights: the simulation's assessment (fault EKF, k_hat, rho_hat, P) in
 C++ on a log's measured states and thrust commands, then fault events and the summary.
 
-Data flow: `Config` -> `scenario.plan` (rho_hat's surrogate and epsilon resolved) -> per log:
+Data flow: `Config` -> `scenario.plan` (facet table, rho_hat's surrogate and epsilon resolved
+once) -> per log:
 `flightlog.read_flight_log` (one clock) -> `_core.run_replay` (GIL released) -> arrays ->
 events / summary -> `formats.replay`. Many logs run in processes on every core, or as tasks on
 a Dask cluster; each task reads, assesses and writes one log and returns its table row.
@@ -28,16 +29,9 @@ from quadcap.config import Config, measure_units
 from quadcap.flightlog import FlightLog
 from quadcap.formats import replay as replay_format
 from quadcap.formats.hdf5 import check_output, staged, together
-from quadcap.scenario import (
-    Plan,
-    assessment_attrs,
-    core_fit,
-    ekf_tuning,
-    exact_margin_table,
-    plan,
-    rigid_body,
-)
+from quadcap.scenario import assessment_attrs, plan
 from quadcap.schema import ConfigError, check_number
+from quadcap.specs import Plan, actuation, assessment_settings, per_step_tuning
 
 # ---------------------------------------------------------------- summaries
 
@@ -51,27 +45,12 @@ def intervals(time: np.ndarray, mask: np.ndarray) -> list[list[float]]:
 # ---------------------------------------------------------------- C++ objects
 
 
-def per_step_tuning(config: Config, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """(Q, R_d) as per-step variances at the log's step dt: spectral densities times dt;
-    per-step values of the scenario's sim.dt rescaled to the same density."""
-    est = config.estimator
-    scale = dt if est.tuning == "spectral" else dt / config.sim.dt
-    return est.q * scale, est.r_d * scale
-
-
 def build_spec(p: Plan, dt: float) -> Any:
-    c = p.config
-    af, est = c.airframe, c.estimator
+    """The replay's spec at the log clock's step dt."""
     spec = _core.ReplaySpec()
-    spec.body = rigid_body(af)
-    spec.B_f, spec.f_min, spec.f_max = af.B_f, af.f_min, af.f_max
+    spec.actuation = actuation(p.config.airframe)
     spec.dt = dt
-    spec.ekf = ekf_tuning(est, *per_step_tuning(c, dt))
-    spec.guard_fraction, spec.tie_break = est.guard, est.tie_break
-    spec.fit = core_fit(p.fit)
-    spec.epsilon = p.epsilon
-    spec.capability_from_exact = c.assessment.capability_from == "exact"
-    spec.margin = exact_margin_table(c)
+    spec.assessment = assessment_settings(p, dt)
     return spec
 
 

@@ -1,8 +1,9 @@
 """The real-time assessment of a simulated flight (docs/method.md §5 and 7).
 
-Data flow: `Config` -> `plan` (rho_hat's surrogate and epsilon resolved) -> `_core.ScenarioSpec`
--> the C++ 1 kHz loop (`_core.ScenarioRun`, GIL released), a stretch of steps at a time ->
-arrays -> summary and `formats.simulation`, each stretch appended to the file as it comes.
+Data flow: `Config` -> `plan` (facet table, rho_hat's surrogate and epsilon resolved once) ->
+`_core.ScenarioSpec` (its actuation and assessment from `quadcap.specs`) -> the C++ 1 kHz loop
+(`_core.ScenarioRun`, GIL released), a stretch of steps at a time -> arrays -> summary and
+`formats.simulation`, each stretch appended to the file as it comes.
 """
 
 from __future__ import annotations
@@ -18,12 +19,10 @@ from typing import Any
 import numpy as np
 
 from quadcap import _core, diagnosis, epsilon, fitting, interrupt, recovery
-from quadcap.airframe import Airframe
 from quadcap.config import (
     DEFAULT_K_RANGE,
     SURROGATE,
     Config,
-    Estimator,
     Fault,
     default_steps,
     measure_units,
@@ -33,6 +32,15 @@ from quadcap.formats import epsilon as epsilon_format
 from quadcap.formats import fit as fit_format
 from quadcap.formats import simulation as simulation_format
 from quadcap.schema import SEED_LIMIT, ConfigError
+from quadcap.specs import (
+    MAX_ROTORS,
+    MIN_LOOP_ROTORS,
+    Plan,
+    Surrogate,
+    actuation,
+    assessment_settings,
+    exact_margin_table,
+)
 
 # k_hat tracking is scored from this long after the fault onset (the filter's settling time).
 RMS_SETTLE = 0.5  # s
@@ -44,33 +52,11 @@ ISOLATION_Z = 3.0  # d_hat may differ from an explanation by this many of its st
 CHUNK_STEPS = 16384
 
 
-@dataclass(frozen=True)
-class Surrogate:
-    """rho_hat's fitted surrogate as the loop evaluates it."""
-
-    family: str
-    coefficients: np.ndarray  # multilinear: node values, row-major, rotor 1 slowest
-    grid: np.ndarray | None  # multilinear: node coordinates of every axis
-    source: str  # "config", a fit-rho file, or "built at start"
+__all__ = ["Plan", "Surrogate", "exact_margin_table"]  # from quadcap.specs, used through here
 
 
-@dataclass(frozen=True)
-class Plan:
-    """A scenario ready to run: the config with rho_hat's surrogate and epsilon resolved."""
-
-    config: Config
-    fit: Surrogate
-    epsilon: float
-    epsilon_source: str
-
-
-def exact_margin_table(config: Config) -> Any:
-    """The facet table of the configured measure (docs/method.md §4.4), cached."""
-    a = config.assessment
-    return recovery.facet_table(config.airframe, a.measure, a.horizon, a.steps)
-
-
-def resolve_fit(config: Config) -> Surrogate:
+def resolve_fit(config: Config, table: Any) -> Surrogate:
+    """rho_hat's surrogate: the config's or a fit-rho file's, else one built from `table`."""
     rf, af, a = config.assessment.rho_fit, config.airframe, config.assessment
     if rf.file is not None:
         assert rf.family is not None
@@ -98,7 +84,6 @@ def resolve_fit(config: Config) -> Surrogate:
     if rf.family is not None:
         assert rf.coefficients is not None
         return Surrogate(rf.family, rf.coefficients, None, "config")
-    table = exact_margin_table(config)
     levels = fitting.default_grid_levels(af.rotor_count)
     grid, values = fitting.multilinear_surrogate(
         lambda k: interrupt.call(table.margins, k),
@@ -146,10 +131,13 @@ def resolve_epsilon(config: Config) -> tuple[float, str]:
 
 
 def plan(config: Config) -> Plan:
-    """Resolves what a run needs beyond the config (files read, surrogate built, epsilon)."""
+    """Resolves what a run needs beyond the config, once: the facet table of the exact margin,
+    files read, the surrogate built, epsilon."""
     m = config.airframe.rotor_count
-    if not 4 <= m <= 16:
-        raise ConfigError(f"airframe.rotors: the scenario needs 4 to 16 rotors, got {m}")
+    if not MIN_LOOP_ROTORS <= m <= MAX_ROTORS:
+        raise ConfigError(
+            f"airframe.rotors: the scenario needs {MIN_LOOP_ROTORS} to {MAX_ROTORS} rotors, got {m}"
+        )
     # Every enumeration the run needs is estimated before any is built, so that one too large
     # for memory or time is refused before any other work: the trials' rho_T when epsilon is
     # measured, then the table (which is built here).
@@ -163,9 +151,9 @@ def plan(config: Config) -> Plan:
             False,
             "assessment.epsilon_trials.steps",
         )
-    exact_margin_table(config)
+    table = exact_margin_table(config)
     value, source = resolve_epsilon(config)
-    return Plan(config, resolve_fit(config), value, source)
+    return Plan(config, resolve_fit(config, table), value, source, table)
 
 
 # ---------------------------------------------------------------- C++ objects
@@ -176,40 +164,11 @@ def health_schedules(faults: tuple[Fault, ...], rotors: int) -> list[Fault]:
     return [by_rotor.get(i, Fault(i, (0.0,), (1.0,))) for i in range(1, rotors + 1)]
 
 
-def rigid_body(airframe: Airframe) -> Any:
-    body = _core.RigidBody()
-    body.mass, body.gravity, body.inertia = airframe.mass, airframe.gravity, airframe.inertia
-    return body
-
-
-def core_fit(fit: Surrogate) -> Any:
-    """rho_hat's surrogate as the C++ loops take it."""
-    out = _core.RhoFit()
-    out.family = getattr(_core.FitFamily, fit.family)
-    if fit.grid is not None:
-        out.grid = list(fit.grid)
-        out.values = list(fit.coefficients)
-    else:
-        coefficients = np.zeros(6)
-        coefficients[: len(fit.coefficients)] = fit.coefficients
-        out.coefficients = coefficients
-    return out
-
-
-def ekf_tuning(estimator: Estimator, process: np.ndarray, fault: np.ndarray) -> Any:
-    """The filter's tuning with per-step process and fault variances."""
-    tuning = _core.EkfTuning()
-    tuning.process, tuning.fault = process, fault
-    tuning.measurement, tuning.initial = estimator.r, estimator.p0
-    return tuning
-
-
 def build_spec(p: Plan) -> Any:
     c = p.config
-    af, ctl, sim, est, a = c.airframe, c.controller, c.sim, c.estimator, c.assessment
+    af, ctl, sim = c.airframe, c.controller, c.sim
     spec = _core.ScenarioSpec()
-    spec.body = rigid_body(af)
-    spec.B_f, spec.f_min, spec.f_max = af.B_f, af.f_min, af.f_max
+    spec.actuation = actuation(af)
     gains = _core.PdGains()
     gains.kp, gains.kd = ctl.gains[:, 0], ctl.gains[:, 1]
     spec.gains = gains
@@ -224,17 +183,12 @@ def build_spec(p: Plan) -> Any:
     spec.initial_state = sim.initial_state
     spec.process_density = c.truth_noise.process_density
     spec.measurement_variance = c.truth_noise.measurement_variance
-    spec.ekf = ekf_tuning(c.estimator, *est.per_step(sim.dt))
+    spec.assessment = assessment_settings(p, sim.dt)
     spec.faults = [
         _core.HealthSchedule(list(f.times), list(f.health))
         for f in health_schedules(c.faults, af.rotor_count)
     ]
-    spec.guard_fraction, spec.tie_break = est.guard, est.tie_break
-    spec.fit = core_fit(p.fit)
-    spec.epsilon = p.epsilon
-    spec.capability_from_exact = a.capability_from == "exact"
     spec.attitude_limit, spec.ground = sim.attitude_limit, sim.ground
-    spec.margin = exact_margin_table(c)  # evaluated from certified candidate rows each step
     return spec
 
 

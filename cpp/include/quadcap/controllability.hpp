@@ -5,14 +5,9 @@
 // Omega; the signed distance is the Euclidean one, from a bounded least-squares problem outside.
 #pragma once
 
-#include "quadcap/zonotope.hpp"
+#include "quadcap/attainable_set.hpp"
 
 namespace quadcap {
-
-// Checks shapes and values of (B_f, f_min, f_max, G); throws std::invalid_argument naming the
-// offending argument. f_min and f_max have one entry per column of B_f.
-void check_attainable_set(MatrixRef bf, VectorRef f_min, VectorRef f_max,
-                          VectorRef g);
 
 // Available control authority index (toolbox convention, docs/method.md §4.2).
 double acai(MatrixRef bf, VectorRef f_min, VectorRef f_max, VectorRef g);

@@ -9,7 +9,7 @@
 
 namespace quadcap {
 
-using Allocation = Eigen::Matrix<double, Eigen::Dynamic, 4, 0, kLoopMaxRotors, 4>;  // m x 4
+using Allocation = Eigen::Matrix<double, Eigen::Dynamic, 4, 0, kMaxRotors, 4>;  // m x 4
 
 struct PdGains {
     // Channel order [thrust, roll, pitch, yaw] (the virtual-control order).
@@ -63,18 +63,6 @@ inline Control hover_control(const RigidBody& body, ControllerType type, const P
                              const LqrGain& lqr, const HoverReference& ref, const State& x) {
     return type == ControllerType::lqr ? lqr_control(body, lqr, ref, x)
                                        : pd_control(body, pd, ref, x);
-}
-
-// Checks the actuation the closed loops accept: B_f 4 x m with 4 <= m <= 16, and bounds with one
-// entry per rotor; throws std::invalid_argument naming the field.
-inline void check_actuation(const Eigen::MatrixXd& bf, const Eigen::VectorXd& f_min,
-                            const Eigen::VectorXd& f_max) {
-    const auto m = bf.cols();
-    if (bf.rows() != 4) throw std::invalid_argument("B_f: expected 4 rows [T, L, M, N]");
-    if (m < 4 || m > kLoopMaxRotors)
-        throw std::invalid_argument("B_f: expected 4 to 16 rotors (columns)");
-    if (f_min.size() != m || f_max.size() != m)
-        throw std::invalid_argument("f_min, f_max: expected one entry per rotor");
 }
 
 // Rotor thrust commands f_c = clip(B_f^+ u_c, f_min, f_max): the least-norm allocation, clipped.

@@ -8,6 +8,8 @@
 
 #include <Eigen/Dense>
 
+#include "quadcap/rotor_limit.hpp"
+
 #include <cmath>
 
 namespace quadcap {
@@ -16,10 +18,9 @@ using State = Eigen::Matrix<double, 8, 1>;
 using Control = Eigen::Matrix<double, 4, 1>;
 using StateJacobian = Eigen::Matrix<double, 8, 8>;
 
-// The largest rotor count the scenario loop sizes its buffers for (max-size Eigen types).
-constexpr int kLoopMaxRotors = 16;
-using RotorVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kLoopMaxRotors, 1>;
-using Effectiveness = Eigen::Matrix<double, 4, Eigen::Dynamic, 0, 4, kLoopMaxRotors>;  // B_f
+// Max-size Eigen types of the loops, up to kMaxRotors rotors.
+using RotorVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxRotors, 1>;
+using Effectiveness = Eigen::Matrix<double, 4, Eigen::Dynamic, 0, 4, kMaxRotors>;  // B_f
 
 struct RigidBody {
     double mass = 1.0;     // kg

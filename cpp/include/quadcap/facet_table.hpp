@@ -33,11 +33,11 @@
 #include <utility>
 #include <vector>
 
+#include "quadcap/rotor_limit.hpp"
 #include "quadcap/zonotope.hpp"
 
 namespace quadcap {
 
-constexpr int kMaxRotors = 16;
 constexpr std::int64_t kDefaultMaxRows = 4000000;
 
 class FacetTable {

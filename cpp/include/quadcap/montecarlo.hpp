@@ -6,6 +6,7 @@
 // gives bit-identical results however it is split into chunks and threads (or machines).
 #pragma once
 
+#include "quadcap/actuation.hpp"
 #include "quadcap/controller.hpp"
 #include "quadcap/random.hpp"
 
@@ -22,9 +23,7 @@ using TrialRandom = Deviates<SplitMix64>;
 State initial_error(std::uint64_t seed, std::uint64_t trial, double radius);
 
 struct EpsilonSpec {
-    RigidBody body;
-    Eigen::MatrixXd B_f;           // 4 x m, rows [T, L, M, N], the healthy airframe
-    Eigen::VectorXd f_min, f_max;  // N, per rotor
+    Actuation actuation;  // the healthy airframe
     ControllerType controller = ControllerType::pd;
     PdGains gains;
     LqrGain lqr_gain = LqrGain::Zero();
@@ -35,7 +34,7 @@ struct EpsilonSpec {
     double tolerance = 0.1; // success iff ||e(horizon)|| <= tolerance (same units as radius)
     double attitude_limit = 1.3962634015954636;  // rad (80 deg); beyond it the trial fails
 
-    int rotors() const { return static_cast<int>(B_f.cols()); }
+    int rotors() const { return actuation.rotors(); }
     int steps() const;
     void validate() const;  // std::invalid_argument naming the field
 };

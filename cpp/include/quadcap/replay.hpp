@@ -5,28 +5,22 @@
 // (smoother.hpp).
 #pragma once
 
-#include "quadcap/scenario.hpp"
+#include "quadcap/actuation.hpp"
+#include "quadcap/assessment.hpp"
 #include "quadcap/smoother.hpp"
 
+#include <limits>
 #include <string>
 
 namespace quadcap {
 
 struct ReplaySpec {
-    RigidBody body;
-    Eigen::MatrixXd B_f;           // 4 x m, rows [T, L, M, N]
-    Eigen::VectorXd f_min, f_max;  // N, per rotor (f_max sets the rotor-health guard)
-    double dt = 0.02;              // s, the log clock's period (the EKF's step)
-    EkfTuning ekf;                 // per-step variances at dt
-    double guard_fraction = 0.05;
-    double tie_break = 0.01;  // N
-    RhoFit fit;
-    double epsilon = 1.0;
-    bool capability_from_exact = true;
-    std::shared_ptr<const FacetTable> margin;  // may be null: rho_hat_exact is then NaN
+    Actuation actuation;            // f_max sets the rotor-health guard
+    double dt = 0.02;               // s, the log clock's period (the EKF's step)
+    AssessmentSettings assessment;  // its tuning per step of dt
     bool smooth = true;  // false: no backward pass (the smoothed series are then empty)
 
-    int rotors() const { return static_cast<int>(B_f.cols()); }
+    int rotors() const { return actuation.rotors(); }
     void validate() const;  // std::invalid_argument naming the field
 };
 

@@ -4,12 +4,10 @@
 // result buffers are sized once per stretch of steps.
 #pragma once
 
-#include "quadcap/bounded_lsq.hpp"
+#include "quadcap/actuation.hpp"
+#include "quadcap/assessment.hpp"
 #include "quadcap/controller.hpp"
-#include "quadcap/ekf.hpp"
-#include "quadcap/facet_table.hpp"
 #include "quadcap/random.hpp"
-#include "quadcap/zonotope.hpp"
 
 #include <array>
 #include <chrono>
@@ -32,124 +30,8 @@ struct HealthSchedule {
     double at(double t) const;
 };
 
-// Rotor health from the estimated fault vector (docs/method.md §5.2, paper eq. 23):
-// minimise ||B_f (I - K) f_c - d||^2 over k in [0, 1]^m.
-// - Four rotors with invertible B_f: separable, 1 - k_i = (B_f^-1 d)_i / f_c,i.
-// - Otherwise underdetermined: the residual is weighted by the inverse covariance of d,
-//   W = P_dd(T,T) P_dd^-1 (thrust-equivalent units, N^2: a channel the filter knows better counts
-//   more, and the thrust channel, whose estimate wanders with the altitude loop, less), and the
-//   tie-breaker adds tie_break^2 ||k - k_prev||^2 (N^2), so among the (near-)minimisers the one
-//   closest to the previous estimate wins, starting from healthy; a strictly convex bounded
-//   least-squares problem of m unknowns (box_qp, warm-started from the last step's solution and
-//   working set). Without a positive-definite P_dd, W = I.
-// A rotor commanded below guard_fraction * f_max carries no information about its health: its
-// estimate is held.
-class RotorHealthEstimator {
-public:
-    RotorHealthEstimator() = default;
-    RotorHealthEstimator(const Effectiveness& bf, const RotorVector& f_max, double guard_fraction,
-                         double tie_break);
-    void reset();
-    const RotorVector& update(const Control& d, const RotorVector& f_c,
-                              const Eigen::Matrix4d& p_dd);
-    const RotorVector& estimate() const { return k_; }
-    bool separable() const { return separable_; }
-    // Standard deviation of k_hat from the covariance P_dd (4 x 4) of d, through the fit
-    // linearised at its solution: with A = B_f diag(f_c) over the rotors the guard does not
-    // hold, the fit is k = 1 - M d + (terms free of d), M = (A^T W A + tie_break^2 I)^-1 A^T W
-    // (separable: M = diag(1/f_c) B_f^-1), so Cov(k) = M P_dd M^T and k_std = sqrt(diag).
-    // The bounds [0, 1] are not part of the linearisation (the spread of the unclipped fit). A
-    // held rotor carries no information: NaN.
-    RotorVector standard_deviation(const Eigen::Matrix4d& p_dd, const RotorVector& f_c) const;
-
-private:
-    Effectiveness bf_;
-    Eigen::Matrix4d bf_inverse_ = Eigen::Matrix4d::Identity();
-    RotorVector guard_;
-    RotorVector k_;
-    double tie_break_ = 0.0;
-    bool separable_ = false;
-    BoundState bounds_{};
-};
-
-// The fitted surrogate rho_hat (paper eqs. 24-25). Functions of tau = prod k_i with coefficients:
-// quadratic [a, b, c] (a t^2 + b t + c); double_exponential [a, b, c, d] (a e^(b t) + c e^(d t));
-// fourier2 [a0, a1, b1, a2, b2, w] (a0 + a1 cos wt + b1 sin wt + a2 cos 2wt + b2 sin 2wt).
-// multilinear is a function of k itself: interpolation of node values on grid^m (values in
-// row-major order, rotor 1 slowest), extrapolated linearly from the edge cells outside the grid.
-enum class FitFamily { quadratic, double_exponential, fourier2, multilinear };
-
-struct RhoFit {
-    FitFamily family = FitFamily::double_exponential;
-    Eigen::Matrix<double, 6, 1> coefficients = Eigen::Matrix<double, 6, 1>::Zero();
-    std::vector<double> grid;    // multilinear: node coordinates, increasing
-    std::vector<double> values;  // multilinear: grid.size()^m node values
-    double operator()(double tau) const;        // the tau families
-    double at(const RotorVector& k) const;      // any family
-    void validate(int rotors) const;
-};
-
-// The per-step estimation and assessment that the simulation loop (ScenarioRun) and the log
-// replay (run_replay, replay.hpp) share: the fault EKF told the commanded virtual control
-// u_c = B_f f_c, rotor health k_hat from its fault estimate (paper eq. 23), rho_hat (the fitted
-// surrogate, eqs. 24-25, and the exact margin) at k_hat, and the capability P (eqs. 18, 26).
-// The steps are separate calls so that a loop can time them; each is called once per step in
-// the order filter, estimate_health, assess_margin, assess_capability.
-class FaultAssessment {
-public:
-    FaultAssessment(const RigidBody& body, const Effectiveness& bf, const RotorVector& f_max,
-                    const EkfTuning& tuning, double dt, double guard_fraction, double tie_break,
-                    const RhoFit& fit, std::shared_ptr<const FacetTable> margin, double epsilon,
-                    bool capability_from_exact);
-
-    // x_hat = x0, d_hat = 0, P = P0, k_hat = 1.
-    void reset(const State& x0);
-    // EKF prior with the clipped command f_c held over the step, posterior from y; false when
-    // the estimate is no longer finite.
-    bool filter(const RotorVector& f_c, const Measurement& y);
-    // The same with the fault walk's per-step covariance q_d instead of the tuning's.
-    bool filter(const RotorVector& f_c, const Measurement& y, const Eigen::Matrix4d& q_d);
-    // k_hat from d_hat and the command of the step just filtered.
-    void estimate_health(const RotorVector& f_c);
-    // k_hat from a given fault vector (a smoothed one) with its covariance, and command, as
-    // estimate_health does.
-    void estimate_health(const Control& d, const Eigen::Matrix4d& p_dd, const RotorVector& f_c);
-    // The exact margin at k_hat from the facet table's certified candidate rows (NaN without a
-    // table).
-    void assess_margin();
-    // The fitted rho_hat at k_hat and P = max(1 - ||x_hat - x_ref|| / (epsilon rho_hat), 0),
-    // yaw error wrapped; 0 when rho_hat <= 0.
-    void assess_capability(const State& x_ref);
-    // The same at a given state estimate (a smoothed one) instead of the filter's.
-    void assess_capability(const State& x_ref, const State& x_hat);
-
-    const Augmented& estimate() const { return ekf_.estimate(); }
-    const FaultEkf& filter_model() const { return ekf_; }
-    const RotorVector& rotor_health() const { return health_.estimate(); }
-    const RotorHealthEstimator& health_estimator() const { return health_; }
-    double rho_fit() const { return rho_fit_; }
-    double rho_exact() const { return rho_exact_; }
-    double capability() const { return capability_; }
-    // The exact-margin evaluator (its call and refill counts), or null without a table.
-    const CertifiedMargin* margin() const { return margin_.get(); }
-
-private:
-    Effectiveness bf_;
-    FaultEkf ekf_;
-    RotorHealthEstimator health_;
-    RhoFit fit_;
-    std::unique_ptr<CertifiedMargin> margin_;
-    double epsilon_ = 1.0;
-    bool from_exact_ = true;
-    double rho_fit_ = 0.0;
-    double rho_exact_ = std::numeric_limits<double>::quiet_NaN();
-    double capability_ = 0.0;
-};
-
 struct ScenarioSpec {
-    RigidBody body;
-    Eigen::MatrixXd B_f;  // 4 x m, rows [T, L, M, N]
-    Eigen::VectorXd f_min, f_max;  // N, per rotor
+    Actuation actuation;
     PdGains gains;
     HoverReference reference;
     ControllerType controller = ControllerType::pd;  // lqr: lqr_gain instead of gains
@@ -161,27 +43,17 @@ struct ScenarioSpec {
     // per-step increments of variance q dt; measurement variance per sample (rad^2, m^2, ...).
     Eigen::Vector4d process_density = Eigen::Vector4d::Zero();
     Measurement measurement_variance = Measurement::Zero();
-    EkfTuning ekf;  // per-step variances
+    AssessmentSettings assessment;  // its tuning per step of dt
     std::vector<HealthSchedule> faults;  // one per rotor
-    double guard_fraction = 0.05;
-    double tie_break = 0.01;  // N
-    RhoFit fit;
-    double epsilon = 1.0;
-    bool capability_from_exact = true;
     double attitude_limit = 1.3962634015954636;  // rad (80 deg), |phi| or |theta| beyond: crash
     double ground = 0.0;                          // m, h below: crash
-    // The exact margin rho(k) (docs/method.md §4.4), evaluated by a CertifiedMargin per series;
-    // may be null:
-    // rho_hat_exact and rho_true are then NaN.
-    std::shared_ptr<const FacetTable> margin;
 
-    int rotors() const { return static_cast<int>(B_f.cols()); }
+    int rotors() const { return actuation.rotors(); }
     std::int64_t steps() const;
     void validate() const;  // std::invalid_argument naming the field
 };
 
 using Clock = std::chrono::steady_clock;
-using Series = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // Mean wall time per step of each part of the loop, ns (filled when profiling is asked for).
 struct StepProfile {

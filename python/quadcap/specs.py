@@ -1,0 +1,119 @@
+"""The C++ specs from validated config dataclasses, one builder per concept: the airframe's
+actuation (`_core.Actuation`), the estimator's per-step tuning (`_core.EkfTuning`), rho_hat's
+surrogate (`_core.RhoFit`) and the assessment settings a simulation and a replay share
+(`_core.AssessmentSettings`). `Plan` carries what they need beyond the config, computed once.
+
+Data flow: `Config` -> `scenario.plan` -> `Plan` -> these builders -> `_core.ScenarioSpec`
+(scenario), `_core.ReplaySpec` (replay), `_core.EpsilonSpec` (epsilon).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from quadcap import _core, recovery
+from quadcap.airframe import Airframe
+from quadcap.config import MAX_ROTORS, Config
+
+__all__ = ["MAX_ROTORS", "MIN_LOOP_ROTORS", "Plan", "Surrogate"]
+
+MIN_LOOP_ROTORS = 4  # a closed loop allocates thrust, roll, pitch and yaw: B_f of rank 4
+
+
+@dataclass(frozen=True)
+class Surrogate:
+    """rho_hat's fitted surrogate as the loop evaluates it."""
+
+    family: str
+    coefficients: np.ndarray  # multilinear: node values, row-major, rotor 1 slowest
+    grid: np.ndarray | None  # multilinear: node coordinates of every axis
+    source: str  # "config", a fit-rho file, or "built at start"
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A scenario ready to run: the config with what a run needs beyond it resolved once, the
+    facet table of the exact margin, rho_hat's surrogate and epsilon."""
+
+    config: Config
+    fit: Surrogate
+    epsilon: float
+    epsilon_source: str
+    margin: Any  # _core.FacetTable of the configured measure (docs/method.md §4.4)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickled (for a Dask worker) without the facet table, a C++ object: the worker builds
+        it on loading, once per process."""
+        return (_plan_on_worker, (self.config, self.fit, self.epsilon, self.epsilon_source))
+
+
+def exact_margin_table(config: Config) -> Any:
+    """The facet table of the configured measure (docs/method.md §4.4), cached per process
+    (`scenario.plan` looks it up once for a run)."""
+    a = config.assessment
+    return recovery.facet_table(config.airframe, a.measure, a.horizon, a.steps)
+
+
+def _plan_on_worker(config: Config, fit: Surrogate, epsilon: float, source: str) -> Plan:
+    return Plan(config, fit, epsilon, source, exact_margin_table(config))
+
+
+def rigid_body(airframe: Airframe) -> Any:
+    body = _core.RigidBody()
+    body.mass, body.gravity, body.inertia = airframe.mass, airframe.gravity, airframe.inertia
+    return body
+
+
+def actuation(airframe: Airframe) -> Any:
+    """The airframe's rigid body, B_f and thrust bounds as every C++ loop takes them."""
+    out = _core.Actuation()
+    out.body = rigid_body(airframe)
+    out.B_f, out.f_min, out.f_max = airframe.B_f, airframe.f_min, airframe.f_max
+    return out
+
+
+def per_step_tuning(config: Config, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Q, R_d) as per-step variances at the filter's step dt: spectral densities times dt;
+    per-step values (given for the scenario's sim.dt) rescaled to the same density."""
+    est = config.estimator
+    scale = dt if est.tuning == "spectral" else dt / config.sim.dt
+    return est.q * scale, est.r_d * scale
+
+
+def ekf_tuning(config: Config, dt: float) -> Any:
+    """The filter's tuning at step dt (per_step_tuning), R and P0 as configured."""
+    tuning = _core.EkfTuning()
+    tuning.process, tuning.fault = per_step_tuning(config, dt)
+    tuning.measurement, tuning.initial = config.estimator.r, config.estimator.p0
+    return tuning
+
+
+def core_fit(fit: Surrogate) -> Any:
+    """rho_hat's surrogate as the C++ loops take it."""
+    out = _core.RhoFit()
+    out.family = getattr(_core.FitFamily, fit.family)
+    if fit.grid is not None:
+        out.grid = list(fit.grid)
+        out.values = list(fit.coefficients)
+    else:
+        coefficients = np.zeros(6)
+        coefficients[: len(fit.coefficients)] = fit.coefficients
+        out.coefficients = coefficients
+    return out
+
+
+def assessment_settings(plan: Plan, dt: float) -> Any:
+    """The assessment a run at filter step dt makes: the estimator's tuning at dt, the health
+    fit's guard and tie-break, rho_hat's surrogate, epsilon, P's rho_hat and the facet table."""
+    c = plan.config
+    out = _core.AssessmentSettings()
+    out.ekf = ekf_tuning(c, dt)
+    out.guard_fraction, out.tie_break = c.estimator.guard, c.estimator.tie_break
+    out.fit = core_fit(plan.fit)
+    out.epsilon = plan.epsilon
+    out.capability_from_exact = c.assessment.capability_from == "exact"
+    out.margin = plan.margin  # evaluated from certified candidate rows each step
+    return out
