@@ -184,95 +184,116 @@ bool FacetTable::rank_survives(std::int64_t row, std::uint32_t dead_mask) const 
     return rank == n - 1;
 }
 
-void FacetTable::prune() {
-    const int m = rotors_;
-    const int stride = m + 1;
-    const std::int64_t count = 2 * rows_;
-    std::vector<double> w(static_cast<std::size_t>(count * stride));
+namespace {
+
+// The 2 x rows affine pieces w.k + c of m(k) = min over rows of d_H(k) (facet_table.hpp), stride
+// m + 1: W.k - (a.k + b) and W.k + (a.k + b) of each row, and the largest coefficient's size.
+struct Pieces {
+    std::vector<double> w;
+    int m = 0;
+    std::int64_t count = 0;
     double scale = 0.0;
-    for (std::int64_t r = 0; r < rows_; ++r) {
-        const double* row = &data_[r * (2 * m + 1)];
+    const double* operator[](std::int64_t p) const { return &w[p * (m + 1)]; }
+};
+
+using HealthBound = std::array<double, kMaxRotors>;
+
+Pieces affine_pieces(const std::vector<double>& data, std::int64_t rows, int m) {
+    Pieces out;
+    out.m = m;
+    out.count = 2 * rows;
+    const int stride = m + 1;
+    out.w.resize(static_cast<std::size_t>(out.count * stride));
+    for (std::int64_t r = 0; r < rows; ++r) {
+        const double* row = &data[r * (2 * m + 1)];
         for (int sign = 0; sign < 2; ++sign) {  // W.k - (a.k + b) and W.k + (a.k + b)
-            double* piece = &w[(2 * r + sign) * stride];
+            double* piece = &out.w[(2 * r + sign) * stride];
             const double s = sign == 0 ? -1.0 : 1.0;
             for (int i = 0; i < m; ++i) piece[i] = row[i] + s * row[m + i];
             piece[m] = s * row[2 * m];
-            for (int i = 0; i <= m; ++i) scale = std::max(scale, std::abs(piece[i]));
+            for (int i = 0; i <= m; ++i) out.scale = std::max(out.scale, std::abs(piece[i]));
         }
     }
-    const double tolerance = 1e-13 * (scale > 0.0 ? scale : 1.0);
-    low_.fill(0.0);
-    high_.fill(1.0);
-    positive_possible_ = rows_ > 0;
-    // 1. Bounds: for k in the positive set, piece(k) > 0, so w_i k_i > -(c + max of the rest).
+    return out;
+}
+
+// Pruning step 1, bounds: for k in the positive set every piece is > 0, so w_i k_i > -(c + the
+// largest value of the rest over the box); propagated to a fixed point (at most 50 sweeps).
+// False when no k in the box can have every piece > 0.
+bool propagate_bounds(const Pieces& pieces, HealthBound& low, HealthBound& high) {
+    const int m = pieces.m;
+    bool possible = true;
     auto most = [&](const double* piece, int t) {
-        return std::max(piece[t] * low_[t], piece[t] * high_[t]);
+        return std::max(piece[t] * low[t], piece[t] * high[t]);
     };
-    for (int sweep = 0; sweep < 50 && positive_possible_; ++sweep) {
+    for (int sweep = 0; sweep < 50 && possible; ++sweep) {
         bool changed = false;
-        for (std::int64_t p = 0; p < count && positive_possible_; ++p) {
-            const double* piece = &w[p * stride];
+        for (std::int64_t p = 0; p < pieces.count && possible; ++p) {
+            const double* piece = pieces[p];
             double total = piece[m];
             for (int t = 0; t < m; ++t) total += most(piece, t);
-            if (total <= 0.0) positive_possible_ = false;
-            for (int i = 0; i < m && positive_possible_; ++i) {
+            if (total <= 0.0) possible = false;
+            for (int i = 0; i < m && possible; ++i) {
                 const double rest = total - most(piece, i);
                 if (piece[i] > 0.0) {
                     const double bound = -rest / piece[i];
-                    if (bound > low_[i] + 1e-12) {
-                        low_[i] = bound;
+                    if (bound > low[i] + 1e-12) {
+                        low[i] = bound;
                         changed = true;
                     }
                 } else if (piece[i] < 0.0) {
                     const double bound = rest / -piece[i];
-                    if (bound < high_[i] - 1e-12) {
-                        high_[i] = bound;
+                    if (bound < high[i] - 1e-12) {
+                        high[i] = bound;
                         changed = true;
                     }
                 }
-                if (low_[i] > high_[i]) positive_possible_ = false;
+                if (low[i] > high[i]) possible = false;
                 total = piece[m];
                 for (int t = 0; t < m; ++t) total += most(piece, t);
             }
         }
         if (!changed) break;
     }
-    // Relax by a hair so that rounding cannot cut off a positive margin above the zero threshold.
-    for (int i = 0; i < m; ++i) {
-        low_[i] = std::max(0.0, low_[i] - 1e-9);
-        high_[i] = std::min(1.0, high_[i] + 1e-9);
-    }
-    piece_data_.clear();
-    pieces_ = 0;
-    if (!positive_possible_) return;
-    // Dominance costs (corners + samples) x pieces; past this many pieces keep them all (the
-    // clipped margin stays exact, only slower).
-    if (count > 200000) {
-        piece_data_ = std::move(w);
-        pieces_ = count;
-        return;
-    }
+    return possible;
+}
 
-    // 2. Dominance on the box: i <= j everywhere iff max over the box of (i - j) <= 0.
-    auto dominates = [&](std::int64_t i, std::int64_t j) {
-        const double* a = &w[i * stride];
-        const double* b = &w[j * stride];
-        double worst = a[m] - b[m];
-        for (int t = 0; t < m; ++t) {
-            const double dw = a[t] - b[t];
-            worst += std::max(dw * low_[t], dw * high_[t]);
-        }
-        return worst <= tolerance;
-    };
-    // Candidates: the minimal pieces at the box's corners (m <= 10) and at fixed pseudo-random
-    // points in it.
+// Relaxes the bounds by a hair so that rounding cannot cut off a positive margin above the zero
+// threshold.
+void relax_bounds(HealthBound& low, HealthBound& high, int m) {
+    for (int i = 0; i < m; ++i) {
+        low[i] = std::max(0.0, low[i] - 1e-9);
+        high[i] = std::min(1.0, high[i] + 1e-9);
+    }
+}
+
+// Piece i <= piece j everywhere in the box iff the largest value of i - j there is <= 0.
+bool dominates(const Pieces& pieces, const HealthBound& low, const HealthBound& high,
+               double tolerance, std::int64_t i, std::int64_t j) {
+    const int m = pieces.m;
+    const double* a = pieces[i];
+    const double* b = pieces[j];
+    double worst = a[m] - b[m];
+    for (int t = 0; t < m; ++t) {
+        const double dw = a[t] - b[t];
+        worst += std::max(dw * low[t], dw * high[t]);
+    }
+    return worst <= tolerance;
+}
+
+// The dominance step's candidates: the pieces that are the minimum at one of the box's corners
+// (m <= 10) or at one of 256 fixed pseudo-random points in it.
+std::vector<std::int64_t> minimal_pieces(const Pieces& pieces, const HealthBound& low,
+                                         const HealthBound& high) {
+    const int m = pieces.m;
+    const std::int64_t count = pieces.count;
     std::vector<char> candidate(count, 0);
     std::array<double, kMaxRotors> k{};
     auto mark_minimum = [&] {
         std::int64_t best = -1;
         double best_value = std::numeric_limits<double>::infinity();
         for (std::int64_t p = 0; p < count; ++p) {
-            const double* piece = &w[p * stride];
+            const double* piece = pieces[p];
             double v = piece[m];
             for (int t = 0; t < m; ++t) v += piece[t] * k[t];
             if (v < best_value) {
@@ -284,7 +305,7 @@ void FacetTable::prune() {
     };
     if (m <= 10) {
         for (std::uint32_t corner = 0; corner < (1u << m); ++corner) {
-            for (int t = 0; t < m; ++t) k[t] = (corner >> t & 1u) ? high_[t] : low_[t];
+            for (int t = 0; t < m; ++t) k[t] = (corner >> t & 1u) ? high[t] : low[t];
             mark_minimum();
         }
     }
@@ -293,25 +314,35 @@ void FacetTable::prune() {
         for (int t = 0; t < m; ++t) {
             state = state * 6364136223846793005ull + 1442695040888963407ull;
             const double u = static_cast<double>(state >> 11) * 0x1.0p-53;
-            k[t] = low_[t] + u * (high_[t] - low_[t]);
+            k[t] = low[t] + u * (high[t] - low[t]);
         }
         mark_minimum();
     }
-    std::vector<std::int64_t> candidates;
+    std::vector<std::int64_t> out;
     for (std::int64_t p = 0; p < count; ++p)
-        if (candidate[p]) candidates.push_back(p);
+        if (candidate[p]) out.push_back(p);
+    return out;
+}
+
+// Pruning step 2, dominance: which pieces to keep (1) after dropping each piece that a candidate
+// dominates, then (up to 20000 survivors) each survivor that another survivor still kept
+// dominates (dropping j only in favour of a kept piece keeps the rule exact by transitivity).
+std::vector<char> undominated(const Pieces& pieces, const HealthBound& low,
+                              const HealthBound& high, double tolerance) {
+    const std::int64_t count = pieces.count;
+    const std::vector<std::int64_t> candidates = minimal_pieces(pieces, low, high);
+    std::vector<char> is_candidate(count, 0);
+    for (std::int64_t p : candidates) is_candidate[p] = 1;
     std::vector<char> kept(count, 1);
     for (std::int64_t j = 0; j < count; ++j) {
         if ((j & 255) == 0) cancel::check();
-        if (candidate[j]) continue;
+        if (is_candidate[j]) continue;
         for (std::int64_t i : candidates)
-            if (dominates(i, j)) {
+            if (dominates(pieces, low, high, tolerance, i, j)) {
                 kept[j] = 0;
                 break;
             }
     }
-    // Then every survivor against every other survivor still kept (dropping j only in favour
-    // of a kept piece keeps the rule exact by transitivity).
     std::vector<std::int64_t> survivors;
     for (std::int64_t p = 0; p < count; ++p)
         if (kept[p]) survivors.push_back(p);
@@ -319,16 +350,44 @@ void FacetTable::prune() {
         for (std::int64_t j : survivors) {
             if ((j & 63) == 0) cancel::check();
             for (std::int64_t i : survivors) {
-                if (i != j && kept[i] && dominates(i, j)) {
+                if (i != j && kept[i] && dominates(pieces, low, high, tolerance, i, j)) {
                     kept[j] = 0;
                     break;
                 }
             }
         }
     }
-    for (std::int64_t p = 0; p < count; ++p) {
+    return kept;
+}
+
+// Dominance costs (corners + samples) x pieces; past this many pieces all are kept (the clipped
+// margin stays exact, only slower).
+constexpr std::int64_t kDominanceMaxPieces = 200000;
+
+}  // namespace
+
+void FacetTable::prune() {
+    const int m = rotors_;
+    Pieces pieces = affine_pieces(data_, rows_, m);
+    const double tolerance = 1e-13 * (pieces.scale > 0.0 ? pieces.scale : 1.0);
+    low_.fill(0.0);
+    high_.fill(1.0);
+    positive_possible_ = rows_ > 0 && propagate_bounds(pieces, low_, high_);
+    relax_bounds(low_, high_, m);
+    piece_data_.clear();
+    pieces_ = 0;
+    if (!positive_possible_) return;
+    if (pieces.count > kDominanceMaxPieces) {
+        pieces_ = pieces.count;
+        piece_data_ = std::move(pieces.w);
+        return;
+    }
+    const std::vector<char> kept = undominated(pieces, low_, high_, tolerance);
+    const int stride = m + 1;
+    for (std::int64_t p = 0; p < pieces.count; ++p) {
         if (!kept[p]) continue;
-        piece_data_.insert(piece_data_.end(), w.begin() + p * stride, w.begin() + (p + 1) * stride);
+        piece_data_.insert(piece_data_.end(), pieces.w.begin() + p * stride,
+                           pieces.w.begin() + (p + 1) * stride);
         ++pieces_;
     }
 }
