@@ -178,3 +178,65 @@ def test_default_steps_by_rotor_count():
 def test_preset_errors_name_the_key():
     with pytest.raises(ConfigError, match=r"^no-such: no such file, nor a packaged config"):
         named_config("no-such")
+
+
+def test_a_long_build_states_its_estimate_first(monkeypatch, tmp_path):
+    """A facet table estimated beyond recovery.NOTICE_SECONDS is announced on stderr before it
+    is built (here the threshold is lowered so that the octocopter's N = 6 table counts)."""
+    from quadcap import recovery
+
+    monkeypatch.setattr(recovery, "NOTICE_SECONDS", 0.0)
+    seen = []
+    original = recovery.FacetTable.recovery
+
+    def build(*args, **kw):
+        seen.append("built")
+        return original(*args, **kw)
+
+    monkeypatch.setattr(recovery, "FacetTable", type("T", (), {"recovery": staticmethod(build)}))
+    recovery.facet_table.cache_clear()
+    path = tmp_path / "o.yaml"
+    fit = "rho_fit: {family: quadratic, coefficients: [0, 0, 1]}"  # no surrogate to build
+    path.write_text(
+        f"airframe: {{preset: octo}}\nassessment: {{N: 6, epsilon: 0.4, {fit}}}\n"
+        "sim: {duration: 0.01}\n"
+    )
+    result = CliRunner().invoke(main, ["simulate", str(path), "-o", str(tmp_path / "o.h5")])
+    assert result.exit_code == 0, result.output
+    notice = next(line for line in result.stderr.splitlines() if "facet table" in line)
+    assert notice.startswith("quadcap: rho_T's facet table with N = 6: about ")
+    assert "extrapolated from N = 1" in notice and "What N costs" in notice
+    assert seen == ["built"]
+    quiet = CliRunner().invoke(
+        main, ["simulate", str(path), "-o", str(tmp_path / "q.h5"), "--quiet"]
+    )
+    assert quiet.exit_code == 0 and "facet table" not in quiet.stderr
+    recovery.facet_table.cache_clear()
+
+
+def test_a_long_surrogate_build_states_its_estimate_first(monkeypatch, tmp_path):
+    """The multilinear surrogate's grid of exact margins is timed on its first points and
+    announced like a long table (the octocopter at N = 6 takes minutes there)."""
+    from quadcap import recovery
+
+    monkeypatch.setattr(recovery, "NOTICE_SECONDS", 0.0)
+    path = tmp_path / "q.yaml"
+    path.write_text(
+        "airframe: {preset: quad-x}\nassessment: {epsilon: 0.4}\nsim: {duration: 0.01}\n"
+    )
+    result = CliRunner().invoke(main, ["simulate", str(path), "-o", str(tmp_path / "q.h5")])
+    assert result.exit_code == 0, result.output
+    notice = next(line for line in result.stderr.splitlines() if "surrogate" in line)
+    assert notice.startswith("quadcap: rho_hat's multilinear surrogate (9^4 points) with N = 8:")
+    assert "timed on 16 of 6,561 points" in notice
+
+
+def test_clipped_margins_equal_the_clipped_full_margin():
+    """The surrogate's values come from the pruned pieces: max(margin, 0) at every point."""
+    from quadcap import recovery
+
+    table = recovery.recovery_table(airframe_preset("hexa-pnpnpn"), 0.8, 4)
+    k = np.random.default_rng(7).uniform(0.0, 1.0, (300, 6))
+    k[:100] = 0.6 + 0.4 * k[:100]
+    got = recovery.clipped_margins(table, k, 4, "test")
+    np.testing.assert_allclose(got, np.maximum(table.margins(k), 0.0), rtol=0, atol=1e-12)

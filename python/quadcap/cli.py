@@ -128,17 +128,16 @@ def build_notices(quiet: bool) -> Iterator[None]:
         if quiet:
             return None
         if est.seconds >= recovery.NOTICE_SECONDS:
+            size = f", {est.bytes / 1e9:.2g} GB" if est.bytes else ""
             click.echo(
-                f"quadcap: {what} of rho_T with N = {est.steps}: about {est.rows:.3g} rows "
-                f"({est.bytes / 1e9:.2g} GB), about {duration_text(est.seconds)} (estimated; "
-                "a smaller N is faster, docs/config.md: What N costs)",
+                f"quadcap: {what} with N = {est.steps}: about {duration_text(est.seconds)} "
+                f"({est.rows:.3g} table rows{size}; {est.basis}, often a few times off); a "
+                "smaller N is faster (docs/config.md: What N costs)",
                 err=True,
             )
         if est.seconds < 1.0 or not sys.stderr.isatty():
             return None
-        bar = click.progressbar(
-            length=1000, label=f"{what} (N = {est.steps}, estimated)", file=sys.stderr
-        )
+        bar = click.progressbar(length=1000, label=f"{what} (estimated time)", file=sys.stderr)
         bar.__enter__()
         began = time.monotonic()
 

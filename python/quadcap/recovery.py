@@ -47,8 +47,10 @@ _CALIBRATION_SECONDS = 0.1
 _CALIBRATION_STEPS = (1, 2, 3, 4, 5, 6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48)
 
 
-# A build estimated longer than this is stated before it starts (`announce`).
-NOTICE_SECONDS = 10.0
+# A build estimated longer than this is stated before it starts (`announce`). The estimate
+# is often a few times off (the hexacopters at N = 8: about 15 s estimated, 0.6-1.4 s taken),
+# so only builds that are surely long are announced.
+NOTICE_SECONDS = 30.0
 # announce's callback: (estimate, what is built) -> tick or None; tick(False) is called about
 # every 50 ms while the enumeration runs, tick(True) once when it has ended.
 Announcer = Callable[["EnumerationEstimate", str], "Callable[[bool], None] | None"]
@@ -273,8 +275,9 @@ def recovery_degree(
         system = (a, b, bf, *_per_rotor(lo, hi, bf.shape[1]), g)
         est = check_enumeration(system, t, n, allow_large, threads=threads)
     value = _estimated_call(
-        est, "rho_T", _core.recovery_degree, a, b, bf, lo, hi, g, t, n, threads=threads
-    )
+        est, "rho_T's enumeration", _core.recovery_degree, a, b, bf, lo, hi, g, t, n,
+        threads=threads,
+    )  # fmt: skip
     return float(value)
 
 
@@ -320,8 +323,25 @@ def recovery_table(
     system = recovery_system(airframe)
     est = check_enumeration(system, t, n, allow_large, name, threads)
     return _estimated_call(
-        est, "facet table", FacetTable.recovery, *system, t, n, threads=threads, max_rows=2**62
-    )
+        est, "rho_T's facet table", FacetTable.recovery, *system, t, n, threads=threads,
+        max_rows=2**62,
+    )  # fmt: skip
+
+
+def clipped_margins(table: Any, k: np.ndarray, steps: int, what: str) -> np.ndarray:
+    """table.clipped_margins(k) (max(margin, 0) at each row of k), interruptible; a long
+    evaluation, timed on its first rows, is announced like a long enumeration (`announce`)."""
+    probe = min(len(k), 16)
+    start = time.perf_counter()
+    head = np.asarray(interrupt.call(table.clipped_margins, k[:probe]))
+    rest = k[probe:]
+    if not len(rest):
+        return head
+    seconds = (time.perf_counter() - start) / probe * len(rest)
+    basis = f"timed on {probe} of {len(k):,} points"
+    est = EnumerationEstimate(steps, float(table.size), 0.0, seconds, basis, 0.0)
+    tail = np.asarray(_estimated_call(est, what, table.clipped_margins, rest))
+    return np.concatenate([head, tail])
 
 
 def acai_table(airframe: Airframe) -> Any:

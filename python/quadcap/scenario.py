@@ -85,8 +85,11 @@ def resolve_fit(config: Config, table: Any) -> Surrogate:
         assert rf.coefficients is not None
         return Surrogate(rf.family, rf.coefficients, None, "config")
     levels = fitting.default_grid_levels(af.rotor_count)
+    what = f"rho_hat's multilinear surrogate ({levels}^{af.rotor_count} points)"
     grid, values = fitting.multilinear_surrogate(
-        lambda k: interrupt.call(table.margins, k),
+        # max(margin, 0) from the table's pruned pieces: the clipped surrogate's values, several
+        # times faster than the full margin (octocopter, N = 4: 0.9 s instead of 3.9 s)
+        lambda k: recovery.clipped_margins(table, k, a.steps, what),
         af.rotor_count,
         DEFAULT_K_RANGE,
         levels,
