@@ -298,3 +298,13 @@ def test_xarray_selection_carries_its_column_unit(short_results):
         d = tree["estimate"]["d"]
         assert d.sel(channel="d_T").channel_units.item() == "N"
         assert tree["estimate"]["x"].sel(state="v_h").state_units.item() == "m/s"
+
+
+def test_replay_window_options_before_the_existing_output(flight):
+    out = flight / "kept.h5"
+    out.write_bytes(b"old")
+    args = ["replay", flight / "f.ulg", "--config", "px4-quadx", "-o", out]
+    line = one_line_error(run(*args, "--start", "30", "--end", "25"), "--start: 30 s is not before")
+    assert "exists" not in line
+    one_line_error(run(*args, "--end", "-1"), "--end")
+    assert out.read_bytes() == b"old"

@@ -481,6 +481,7 @@ def replay(
     from quadcap import replay as rp
 
     cfg = read_config(config)
+    rp.check_window(start, end)  # input before output
     paths = rp.expand_logs(list(logs))
     outputs, table = rp.output_paths(paths, output, force)
     if with_report:
