@@ -90,7 +90,8 @@ def interrupted() -> NoReturn:
 
 
 def config_argument(func: Any) -> Any:
-    """An optional CONFIG: a file, or the name of a packaged config (default: paper)."""
+    """An optional CONFIG: a file, or the name of a packaged config or airframe preset
+    (default: paper)."""
     return click.argument("config", required=False, metavar="[CONFIG]")(func)
 
 
@@ -171,7 +172,8 @@ seed_option = click.option(
 def main() -> None:
     """Flight-control capability of multicopters with damaged rotors.
 
-    CONFIG is a YAML file or the name of a packaged config (`quadcap config list`); an
+    CONFIG is a YAML file or the name of a packaged config or airframe preset (`quadcap config
+    list`); an
     airframe alone is a complete config, every other key has a default (docs/config.md).
     The method is described in docs/method.md.
     """
@@ -182,7 +184,8 @@ def main() -> None:
 
 @main.group("config")
 def config_group() -> None:
-    """List, show and copy the packaged configs; print the config reference."""
+    """List, show and copy the packaged configs and airframe presets; print the config
+    reference."""
 
 
 @config_group.command("list")
