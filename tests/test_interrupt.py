@@ -198,3 +198,39 @@ def test_replay_of_many_logs_stops_and_leaves_nothing(tmp_path):
         print(f"replay of 24 logs, {sig.name}: stopped {latency * 1e3:.0f} ms after the signal")
         assert proc.returncode == 130 and err.strip() == "quadcap: interrupted", err
         assert list(out.iterdir()) == [] and latency < LATENCY_BOUND
+
+
+def _checkpoint_in_worker(send) -> None:
+    from quadcap import interrupt
+
+    interrupt.worker()
+    try:
+        interrupt.checkpoint()
+        send.send("clear")
+    except KeyboardInterrupt:
+        send.send("raised")
+
+
+def test_a_signal_the_command_held_while_forking_stays_the_commands():
+    """A worker forked while the command holds a signal (inside `interrupt.deferred`) inherits
+    the held state with the fork; `interrupt.worker` clears it, so the worker's own writer does
+    not raise the command's interruption (a traceback from multiprocessing in a CI run)."""
+    import multiprocessing
+
+    from quadcap import interrupt
+
+    saved = {sig: signal.getsignal(sig) for sig in interrupt.SIGNALS}
+    interrupt.install()  # the command's handlers, as the CLI has them
+    try:
+        context = multiprocessing.get_context("fork")
+        receive, send = context.Pipe(duplex=False)
+        with pytest.raises(KeyboardInterrupt):  # the command's own interruption, once out
+            with interrupt.deferred():
+                signal.raise_signal(signal.SIGTERM)  # held: the command is forking
+                proc = context.Process(target=_checkpoint_in_worker, args=(send,))
+                proc.start()
+        proc.join(30)
+        assert receive.recv() == "clear"
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)

@@ -110,7 +110,10 @@ def worker() -> None:
     """A worker process of a command (run first in it): Ctrl-C and a hang-up, which reach the
     whole process group, are ignored, SIGTERM kills, and so does the death of the command (Linux
     PR_SET_PDEATHSIG), so no worker outlives it. The command stops its workers itself when
-    interrupted (terminates them) and removes what they wrote (formats.hdf5.together)."""
+    interrupted (terminates them) and removes what they wrote (formats.hdf5.together). A
+    signal the command held while it forked (`deferred`) is the command's, not the worker's:
+    the held state the fork copied is cleared."""
+    _held["pending"], _held["depth"] = False, 0
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
