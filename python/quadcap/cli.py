@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import secrets
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -31,7 +30,7 @@ from quadcap.config import (
     named_config,
     reference_document,
 )
-from quadcap.schema import SEED_LIMIT, ConfigError
+from quadcap.schema import SEED_LIMIT, ConfigError, draw_seed
 
 DEFAULT_CONFIG = "paper"
 FAILURES = ("none", "single", "double")
@@ -689,7 +688,7 @@ def fit_rho(
         check_image_suffix(png, "--plot")
 
     if seed is None:
-        seed = secrets.randbits(31)
+        seed = draw_seed()
     margins = None
     if scheduler is not None:  # connect (or fail) before any work
         from quadcap import cluster
@@ -879,7 +878,7 @@ def epsilon(
     out = output_path(output, f"{cfg.name}-epsilon-{name}.h5", force)
 
     if seed is None:
-        seed = secrets.randbelow(SEED_LIMIT)
+        seed = draw_seed()
     with build_notices(quiet), progress("trials", trials, quiet or as_json) as update:
         run = eps.measure_epsilon(
             cfg,

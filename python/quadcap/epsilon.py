@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import os
-import secrets
 import statistics
 import time
 from collections.abc import Callable
@@ -42,7 +41,7 @@ from quadcap.cluster import CONNECT_TIMEOUT, cluster_threads, connect
 from quadcap.config import CONTROLLERS, MAX_RHO, Config, TrialSettings
 from quadcap.controller import lqr_gain, weights_or_default
 from quadcap.formats import epsilon as epsilon_format
-from quadcap.schema import SEED_LIMIT, ConfigError, check_number, memory_limit
+from quadcap.schema import SEED_LIMIT, ConfigError, check_number, draw_seed, memory_limit
 from quadcap.specs import actuation
 
 DEFAULT_TRIALS = TrialSettings.trials
@@ -330,7 +329,7 @@ def measure_epsilon(
         trials, workers=workers, scheduler=scheduler, chunk=chunk, rho=rho, tolerance=tolerance
     )
     if seed is None:
-        seed = secrets.randbelow(SEED_LIMIT)
+        seed = draw_seed()
     seed = int(check_number(seed, "--seed", integer=True, minimum=0, below=SEED_LIMIT))
     if not 0.0 < confidence < 1.0:
         raise ConfigError(f"confidence: expected a number in (0, 1), got {confidence}")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import secrets
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,7 +30,7 @@ from quadcap.controller import lqr_gain, weights_or_default
 from quadcap.formats import epsilon as epsilon_format
 from quadcap.formats import fit as fit_format
 from quadcap.formats import simulation as simulation_format
-from quadcap.schema import SEED_LIMIT, ConfigError
+from quadcap.schema import SEED_LIMIT, ConfigError, draw_seed
 from quadcap.specs import (
     MAX_ROTORS,
     MIN_LOOP_ROTORS,
@@ -211,10 +210,6 @@ class Run:
     @property
     def config(self) -> Config:
         return self.plan.config
-
-
-def draw_seed() -> int:
-    return secrets.randbelow(SEED_LIMIT)
 
 
 def check_seed(seed: Any, option: str = "--seed") -> int:

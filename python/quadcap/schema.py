@@ -15,6 +15,7 @@ import math
 import numbers
 import os
 import re
+import secrets
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +25,12 @@ import numpy as np
 import yaml
 
 SEED_LIMIT = 2**63  # seeds are 0 <= seed < 2**63 (signed 64-bit in HDF5 attributes)
+
+
+def draw_seed() -> int:
+    """A fresh seed, 0 <= seed < SEED_LIMIT: the one place every run draws its seed when none
+    is given (the run prints and stores it)."""
+    return secrets.randbelow(SEED_LIMIT)
 CONFIG_SUFFIX = ".yaml"
 MAX_CONFIG_BYTES = 1 << 20  # a config is a page of YAML, not a data set
 MAX_LIST = 10_000  # longest list a config key may hold (checked before its elements)
