@@ -115,3 +115,18 @@ def test_give_up_height_judges_torques_only():
     # and their rates.
     expected = quadcap.acai(airframe.B_f[1:], airframe.f_min, airframe.f_max, np.zeros(3))
     assert case["acai"] == pytest.approx(expected) and case["rank"] == 6
+
+
+def test_a_bug_is_not_disguised_as_bad_input(monkeypatch):
+    """Only the project's error type (ConfigError) becomes the one-line exit-2 message; a
+    ValueError from anywhere else (a NumPy or code bug) propagates with its traceback, exit 1."""
+    from quadcap import controllability
+
+    def broken(*args, **kwargs):
+        raise ValueError("operands could not be broadcast together")
+
+    monkeypatch.setattr(controllability, "assess", broken)
+    result = run("acai", "paper")
+    assert result.exit_code == 1
+    assert isinstance(result.exception, ValueError)
+    assert "quadcap: error" not in result.output

@@ -14,6 +14,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from quadcap.schema import ConfigError
+
 CHANNELS = ("thrust", "roll", "pitch", "yaw")
 STATES = ("phi", "theta", "psi", "h", "p", "q", "r", "v_h")
 STATE_UNITS = ("rad", "rad", "rad", "m", "rad/s", "rad/s", "rad/s", "m/s")
@@ -78,7 +80,7 @@ class Airframe:
     def with_efficiency(self, efficiency: Iterable[float]) -> Airframe:
         eta = list(efficiency)
         if len(eta) != self.rotor_count:
-            raise ValueError(f"efficiency: expected {self.rotor_count} values, got {len(eta)}")
+            raise ConfigError(f"efficiency: expected {self.rotor_count} values, got {len(eta)}")
         return replace(
             self,
             rotors=tuple(
@@ -102,7 +104,7 @@ def kept_channels(give_up: Iterable[str] = ()) -> list[int]:
     dropped = set()
     for item in give_up:
         if item not in GIVE_UP:
-            raise ValueError(f"give-up: expected one of {', '.join(GIVE_UP)}, got {item!r}")
+            raise ConfigError(f"give-up: expected one of {', '.join(GIVE_UP)}, got {item!r}")
         dropped.add(GIVE_UP[item])
     return [i for i, c in enumerate(CHANNELS) if c not in dropped]
 

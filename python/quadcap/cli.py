@@ -56,7 +56,7 @@ class _Cli(click.Group):
             if isinstance(exc, click.ClickException):
                 click.echo(f"quadcap: error: {exc.format_message()}", err=True)
                 sys.exit(2)
-            if isinstance(exc, ValueError):  # ConfigError and the core's argument checks
+            if isinstance(exc, ConfigError):  # bad input; any other error is a bug: traceback
                 click.echo(f"quadcap: error: {exc}", err=True)
                 sys.exit(2)
             if isinstance(exc, OSError):  # e.g. the disk filled up while writing

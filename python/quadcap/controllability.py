@@ -10,6 +10,7 @@ import numpy as np
 
 from quadcap import _core
 from quadcap.airframe import CHANNELS, Airframe, kept_channels, kept_states
+from quadcap.schema import ConfigError
 
 FAILURES = {"none": 0, "single": 1, "double": 2}
 
@@ -45,7 +46,7 @@ def degraded_model(
     rows = kept_channels(give_up)
     if airframe.rotor_count < len(rows):
         kept = ", ".join(CHANNELS[r] for r in rows)
-        raise ValueError(
+        raise ConfigError(
             f"airframe.rotors: {airframe.rotor_count} rotors but the model controls {len(rows)} "
             f"channels ({kept}); needs at least as many rotors as channels"
         )
@@ -59,7 +60,7 @@ def degraded_model(
 def failure_cases(rotors: int, failures: str) -> list[tuple[int, ...]]:
     """Healthy first, then every combination of up to `failures` failed rotors, rotor order."""
     if failures not in FAILURES:
-        raise ValueError(f"failures: expected one of {', '.join(FAILURES)}, got {failures!r}")
+        raise ConfigError(f"failures: expected one of {', '.join(FAILURES)}, got {failures!r}")
     cases: list[tuple[int, ...]] = [()]
     for count in range(1, FAILURES[failures] + 1):
         cases += list(itertools.combinations(range(1, rotors + 1), count))

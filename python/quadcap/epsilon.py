@@ -61,12 +61,12 @@ def wilson_interval(
 ) -> tuple[float, float]:
     """Wilson score interval for a binomial proportion (no continuity correction)."""
     if trials < 1 or not 0 <= successes <= trials:
-        raise ValueError(
+        raise ConfigError(
             f"wilson_interval: need 0 <= successes <= trials, trials >= 1, got "
             f"{successes} of {trials}"
         )
     if not 0.0 < confidence < 1.0:
-        raise ValueError(f"confidence: expected a number in (0, 1), got {confidence}")
+        raise ConfigError(f"confidence: expected a number in (0, 1), got {confidence}")
     z = statistics.NormalDist().inv_cdf(0.5 + confidence / 2.0)
     n, p = trials, successes / trials
     denom = 1.0 + z * z / n

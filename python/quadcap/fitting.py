@@ -147,7 +147,7 @@ def predict(fit: Fit, tau: np.ndarray, k: np.ndarray | None = None) -> np.ndarra
     """rho_hat of a fit at tau (or, for the multilinear surrogate, at k: cases x m)."""
     if fit.family == SURROGATE:
         if k is None or fit.grid is None:
-            raise ValueError("multilinear: needs k (cases x m)")
+            raise ConfigError("multilinear: needs k (cases x m)")
         return multilinear_predict(fit.grid, fit.coefficients, k)
     return MODELS[fit.family](np.asarray(tau, float), *fit.coefficients)
 
@@ -213,7 +213,7 @@ def fit_family(family: str, tau: np.ndarray, rho: np.ndarray) -> np.ndarray | No
             scanned.append((_sse(basis @ coef, rho), (*(float(c) for c in coef), float(w))))
         scanned.sort(key=lambda s: s[0])
         return _best(fourier2, tau, rho, [s for _, s in scanned[:4]])
-    raise ValueError(f"family: expected one of {', '.join(MODELS)}, got {family!r}")
+    raise ConfigError(f"family: expected one of {', '.join(MODELS)}, got {family!r}")
 
 
 def _folds(count: int, folds: int, rng: np.random.Generator) -> list[np.ndarray]:
