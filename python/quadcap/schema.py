@@ -31,6 +31,8 @@ def draw_seed() -> int:
     """A fresh seed, 0 <= seed < SEED_LIMIT: the one place every run draws its seed when none
     is given (the run prints and stores it)."""
     return secrets.randbelow(SEED_LIMIT)
+
+
 CONFIG_SUFFIX = ".yaml"
 MAX_CONFIG_BYTES = 1 << 20  # a config is a page of YAML, not a data set
 MAX_LIST = 10_000  # longest list a config key may hold (checked before its elements)
