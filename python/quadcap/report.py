@@ -351,6 +351,12 @@ def _layout(panels: list[Any]) -> Any:
 
     for p in panels:
         _legend_outside(p)
+        for r in p.renderers:
+            # no selection and legend clicks hide (not mute): the glyph API's two extra glyphs
+            # a renderer (a third of a page's models) are left to BokehJS's defaults
+            if hasattr(r, "nonselection_glyph"):
+                r.nonselection_glyph = "auto"
+                r.muted_glyph = "auto"
     for p in panels[:-1]:  # one time-axis label, under the last panel (the axes are linked)
         p.xaxis.axis_label = None
     return gridplot(
