@@ -234,3 +234,18 @@ def test_a_signal_the_command_held_while_forking_stays_the_commands():
     finally:
         for sig, handler in saved.items():
             signal.signal(sig, handler)
+
+
+def test_the_early_handler_says_what_interrupt_says():
+    """quadcap.__main__ ends a signal that comes while quadcap.interrupt is imported with the
+    same line and exit code as interrupt itself (read from its source: importing it would
+    install its handlers in this process)."""
+    import importlib.util
+
+    from quadcap import interrupt
+
+    spec = importlib.util.find_spec("quadcap.__main__")
+    assert spec is not None and spec.origin is not None
+    source = Path(spec.origin).read_text()
+    assert f'os.write(2, b"{interrupt.MESSAGE}\\n")' in source
+    assert f"os._exit({interrupt.EXIT_CODE})" in source

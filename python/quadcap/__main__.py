@@ -7,7 +7,19 @@ runs, keeps the default handling.
 """
 
 import os
+import signal
 import sys
+
+
+def _interrupted_early(signum: int, frame: object) -> None:
+    """A signal before quadcap.interrupt's handlers are in place (while it is imported):
+    nothing has been written yet, so the command ends at once, as an interruption."""
+    os.write(2, b"quadcap: interrupted\n")  # interrupt.MESSAGE
+    os._exit(130)  # interrupt.EXIT_CODE
+
+
+for _sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+    signal.signal(_sig, _interrupted_early)
 
 # One OpenBLAS thread (quadcap's heavy work is its C++ core; BLAS serves small fits): under a
 # memory limit OpenBLAS's thread pool retries its buffer allocations for minutes on the main
