@@ -416,6 +416,15 @@ def sparsest_explanations(
     return []
 
 
+def faulty_rotors(bf: np.ndarray, d: np.ndarray, f: np.ndarray, z: float) -> list[list[int]]:
+    """The sparsest sets of rotors (1-based; [[]]: none needed) that explain the mean of the
+    fault vectors d (rows x 4) under the mean commands f (rows x m), to within z standard
+    deviations of d's scatter over those rows: sparsest_explanations with
+    A = B_f diag(mean f)."""
+    sets = sparsest_explanations(bf * f.mean(axis=0), d.mean(axis=0), z * d.std(axis=0))
+    return [[i + 1 for i in s] for s in sets]
+
+
 def explain_events(
     events: list[dict[str, Any]],
     time: np.ndarray,
@@ -435,7 +444,4 @@ def explain_events(
         rows = (time >= e["onset"]) & (time <= end) & np.all(np.isfinite(d), axis=1)
         if not rows.any():
             continue
-        a = bf * f[rows].mean(axis=0)
-        spread = rule.z * d[rows].std(axis=0)
-        sets = sparsest_explanations(a, d[rows].mean(axis=0), spread)
-        e["explained_by"] = [[i + 1 for i in s] for s in sets]
+        e["explained_by"] = faulty_rotors(bf, d[rows], f[rows], rule.z)

@@ -697,33 +697,21 @@ def _replay_page(path: Path) -> str:
         traces = []
         for j, (col, label, factor) in enumerate(columns):
             c = PALETTE[j % len(PALETTE)]
-            src = _source(t, y=x[:, col] * factor)
-            traces.append(
-                pg.line(
-                    "t", "y", source=src, color=c, line_width=1.2, legend_label=f"{label} logged"
-                )
-            )
-            src = _source(t, y=x_hat[:, col] * factor)
-            pg.line(
-                "t",
-                "y",
-                source=src,
-                color=c,
-                line_width=0.8,
-                line_dash="dashed",
-                legend_label=f"{label} EKF",
-            )
+            series = [(x, 1.2, "solid", "logged"), (x_hat, 0.8, "dashed", "EKF")]
             if np.isfinite(setpoint[:, col]).any():
-                src = _source(t, y=setpoint[:, col] * factor)
-                pg.line(
+                series.append((setpoint, 0.8, "dotted", "set-point"))
+            for values, width, dash, what in series:
+                line = pg.line(
                     "t",
                     "y",
-                    source=src,
+                    source=_source(t, y=values[:, col] * factor),
                     color=c,
-                    line_width=0.8,
-                    line_dash="dotted",
-                    legend_label=f"{label} set-point",
+                    line_width=width,
+                    line_dash=dash,
+                    legend_label=f"{label} {what}",
                 )
+                if what == "logged":  # the hover reads the logged values
+                    traces.append(line)
         _hover(pg, axes, traces, [("logged", "@y" + fmt)])
         pg.title.text = (
             f"{ylabel.split(' (')[0]}: logged (solid), {shown} EKF (dashed), PX4 set-point "

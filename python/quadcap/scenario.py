@@ -408,10 +408,7 @@ class Summary:
     def faulty_rotors(self) -> list[list[int]]:
         """The sparsest explanations of the last window's d_hat, 1-based ([[]]: healthy)."""
         _, d_hat, f_c = self.tail
-        a = self.plan.config.airframe.B_f * f_c.mean(axis=0)
-        spread = ISOLATION_Z * d_hat.std(axis=0)
-        sets = diagnosis.sparsest_explanations(a, d_hat.mean(axis=0), spread)
-        return [[i + 1 for i in s] for s in sets]
+        return diagnosis.faulty_rotors(self.plan.config.airframe.B_f, d_hat, f_c, ISOLATION_Z)
 
 
 def first_time(time: np.ndarray, mask: np.ndarray) -> float | None:
