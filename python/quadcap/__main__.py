@@ -3,12 +3,13 @@
 Ctrl-C and SIGTERM are taken over before the command line's imports (click, NumPy: about a
 tenth of a second), so that a signal then also ends in "interrupted" and exit code 130 rather
 than a traceback or death by signal. Only the interpreter's own start-up, before this module
-runs, keeps the default handling.
+runs, keeps the default handling. The first handlers come from `_signal`, the interpreter's
+built-in module: `signal` itself imports enum, which on a loaded machine takes long enough
+for a Ctrl-C to land in it.
 """
 
+import _signal
 import os
-import signal
-import sys
 
 
 def _interrupted_early(signum: int, frame: object) -> None:
@@ -18,8 +19,10 @@ def _interrupted_early(signum: int, frame: object) -> None:
     os._exit(130)  # interrupt.EXIT_CODE
 
 
-for _sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-    signal.signal(_sig, _interrupted_early)
+for _sig in (_signal.SIGINT, _signal.SIGTERM, _signal.SIGHUP):
+    _signal.signal(_sig, _interrupted_early)
+
+import sys  # noqa: E402
 
 # One OpenBLAS thread (quadcap's heavy work is its C++ core; BLAS serves small fits): under a
 # memory limit OpenBLAS's thread pool retries its buffer allocations for minutes on the main
