@@ -76,3 +76,19 @@ def effectiveness(angles_deg, arms, spins, k_mu, efficiency=None):
         [np.ones_like(ang), -arms * np.sin(ang), arms * np.cos(ang), np.asarray(spins) * k_mu]
     )
     return b if efficiency is None else b * np.asarray(efficiency, dtype=float)
+
+
+def health_at(times, health, t):
+    """k(t) of a health schedule's knots: linear between them, held outside, right-continuous
+    where a time repeats (a jump); the rule of the C++ HealthSchedule."""
+    t = np.asarray(t, dtype=float)
+    times, health = np.asarray(times, dtype=float), np.asarray(health, dtype=float)
+    j = np.searchsorted(times, t, side="right") - 1  # last knot with times[j] <= t
+    out = np.where(j < 0, health[0], health[np.clip(j, 0, None)])
+    if len(times) > 1:
+        inner = (j >= 0) & (j < len(times) - 1)
+        jj = np.clip(j, 0, len(times) - 2)
+        t0, t1 = times[jj], times[jj + 1]
+        w = np.where(t1 > t0, (t - t0) / np.where(t1 > t0, t1 - t0, 1.0), 1.0)
+        out = np.where(inner, health[jj] + w * (health[jj + 1] - health[jj]), out)
+    return out

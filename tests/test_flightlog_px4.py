@@ -15,6 +15,7 @@ from quadcap.config import ThrustModel, load_config, parse_config
 from quadcap.formats import replay as fmt
 from quadcap.scenario import simulate
 from quadcap.schema import ConfigError, packaged_config, read_yaml
+from quadcap.variants import THRUST_MODELS
 from synthetic_log import BOOT_OFFSET, LogPlan, quaternion_from_euler, topics_from_run, write_ulog
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared/data"
@@ -23,7 +24,7 @@ SHARED_LOG = DATA / "px4-quadx-rotor-faults"
 RFLYMAD_LOGS = sorted(RFLYMAD.glob("*.ulg"))
 # Fault on motor 1 recorded at (s, log clock), from the data set's README.
 RFLYMAD_FAULT = {1: 58.059, 2: 54.307, 3: 54.416, 4: 54.371, 5: 54.125, 6: 54.511, 7: 54.617}
-RFLYMAD_CURVE = {"model": "quadratic", "c_t": 1.6575e-5, "a": 1197.53, "b": 238.2}
+RFLYMAD_CURVE = {"model": "rotor_speed", "c_t": 1.6575e-5, "a": 1197.53, "b": 238.2}
 needs_rflymad = pytest.mark.skipif(not RFLYMAD_LOGS, reason="../shared RflyMAD logs absent")
 needs_shared = pytest.mark.skipif(not SHARED_LOG.is_dir(), reason="../shared data set absent")
 
@@ -73,7 +74,7 @@ def aligned(path: Path, data: dict, **log):
     return flightlog.align(flightlog.read_raw(path), settings, config.airframe.f_max)
 
 
-def hand_quadratic(command: np.ndarray, c_t: float, a: float, b: float, ratio=1.0):
+def hand_rotor_speed(command: np.ndarray, c_t: float, a: float, b: float, ratio=1.0):
     s = np.clip((command - 1000.0) / 1000.0, 0.0, 1.0)
     return c_t * np.maximum(a * s * ratio + b, 0.0) ** 2
 
@@ -151,13 +152,66 @@ def test_curve_below_its_dead_band_is_zero():
     c_t (0.05 a + b)^2 = 1.4727 N at s = 0.05 (the band is open at its top)."""
     s = np.array([[0.0], [0.049], [0.05], [1.0]])
     f_max = np.array([34.166])
-    plain = ThrustModel("quadratic", 1.6575e-5, 1197.53, 238.2, None, None)
+    plain = ThrustModel("rotor_speed", {"c_t": 1.6575e-5, "a": 1197.53, "b": 238.2})
     dead = replace(plain, stop_below=0.05)
     curve = [0.940453, 1.460873, 1.472682, 34.166389]  # c_t (a s + b)^2 by hand
-    np.testing.assert_allclose(flightlog.thrust(plain, s, f_max, 0.0)[:, 0], curve, rtol=1e-6)
     np.testing.assert_allclose(
-        flightlog.thrust(dead, s, f_max, 0.0)[:, 0], [0.0, 0.0, *curve[2:]], rtol=1e-6
+        flightlog.thrust(plain, s, f_max, plain.parameters)[:, 0], curve, rtol=1e-6
     )
+    np.testing.assert_allclose(
+        flightlog.thrust(dead, s, f_max, dead.parameters)[:, 0], [0.0, 0.0, *curve[2:]], rtol=1e-6
+    )
+
+
+# Each thrust model's curve written out by hand: (config keys, f(s, f_max, V / V_ref)).
+HAND_CURVES = {
+    "thr_mdl_fac": (
+        {"fac": 0.3, "f_max": None},
+        lambda s, f_max, r: f_max * (0.7 * s + 0.3 * s**2) * r**2,
+    ),
+    "rotor_speed": (
+        {"c_t": 1.6575e-5, "a": 1197.53, "b": 238.2},
+        lambda s, f_max, r: 1.6575e-5 * np.maximum(1197.53 * s * r + 238.2, 0.0) ** 2,
+    ),
+}
+
+
+def test_every_thrust_model_is_its_curve():
+    """Each entry of variants.THRUST_MODELS against its curve by hand, with and without battery
+    compensation, through flightlog.thrust (a new model needs its line in HAND_CURVES)."""
+    assert set(HAND_CURVES) == set(THRUST_MODELS)
+    s = np.linspace(0.0, 1.0, 11)[:, None]
+    f_max = np.array([[6.125, 5.0]])
+    ratio = np.linspace(0.9, 1.1, 11)[:, None]
+    for name, (parameters, hand) in HAND_CURVES.items():
+        model = ThrustModel(name, parameters)
+        for r in (1.0, ratio):
+            f = flightlog.thrust(model, s, f_max, parameters, r)
+            np.testing.assert_allclose(f, hand(s, f_max, r), rtol=1e-14)
+
+
+@pytest.mark.parametrize(
+    ("thrust", "message"),
+    [
+        (
+            {"model": "quadratic", "c_t": 1e-5, "a": 1148.0, "b": 0.0},
+            r"^log\.thrust\.model: 'quadratic' is now called rotor_speed \(.*\); expected one of",
+        ),
+        (
+            {"model": "rotor_speed", "c_t": 1e-5, "a": 1148.0},
+            r"^log\.thrust\.b: missing \(required by the rotor_speed model\)$",
+        ),
+        (
+            {"model": "thr_mdl_fac", "c_t": 1e-5},
+            r"^log\.thrust\.c_t: a key of the rotor_speed thrust model, not of thr_mdl_fac ",
+        ),
+    ],
+)
+def test_thrust_keys_follow_the_chosen_model(thrust, message):
+    data = quad_data()
+    data["log"]["thrust"] = thrust
+    with pytest.raises(ConfigError, match=message):
+        parse_config(data)
 
 
 def test_disarmed_motor_gives_no_thrust(tmp_path):
@@ -166,13 +220,13 @@ def test_disarmed_motor_gives_no_thrust(tmp_path):
     data = quad_data()
     data["log"]["thrust"] = dict(RFLYMAD_CURVE)
     run = simulate(parse_config(data), seed=3)
-    plan = LogPlan(seed=4, ground=2.0, quadratic=(1.6575e-5, 1197.53, 238.2))
+    plan = LogPlan(seed=4, ground=2.0, rotor_speed=(1.6575e-5, 1197.53, 238.2))
     ulg = write(run, tmp_path, plan=plan)
     flight = aligned(ulg, data, start=BOOT_OFFSET + 0.5, end=BOOT_OFFSET + 4.0)
     disarmed = flight.command == 900.0
     assert disarmed[:, 0].sum() > 100 and (~disarmed).sum() > 100
     assert np.all(flight.f[disarmed] == 0.0)
-    expected = hand_quadratic(flight.command, 1.6575e-5, 1197.53, 238.2)
+    expected = hand_rotor_speed(flight.command, 1.6575e-5, 1197.53, 238.2)
     np.testing.assert_allclose(flight.f[~disarmed], expected[~disarmed], rtol=1e-12)
 
 
@@ -239,7 +293,7 @@ def test_voltage_is_held_on_the_clock(yaw_run, battery_log):
     assert flight.thrust_info["voltage_source"] == "battery_status.voltage_filtered_v"
 
 
-def test_quadratic_compensation_scales_the_throttle_term(yaw_run, battery_log, tmp_path):
+def test_rotor_speed_compensation_scales_the_throttle_term(yaw_run, battery_log, tmp_path):
     """w = a s V / V_ref + b where V is logged; the uncompensated curve before it; and f is
     bit-identical to a log without battery_status when log.thrust.voltage is absent."""
     data, run = yaw_run
@@ -255,7 +309,7 @@ def test_quadratic_compensation_scales_the_throttle_term(yaw_run, battery_log, t
     known = np.isfinite(flight.voltage)
     ratio = np.where(known, flight.voltage / 16.0, 1.0)[:, None]
     np.testing.assert_allclose(
-        flight.f, hand_quadratic(flight.command, 1.105e-5, 1148.0, -141.4, ratio), rtol=1e-12
+        flight.f, hand_rotor_speed(flight.command, 1.105e-5, 1148.0, -141.4, ratio), rtol=1e-12
     )
     np.testing.assert_array_equal(flight.f[~known], plain.f[~known])
     assert flight.thrust_info["voltage_applied"] is True
@@ -472,13 +526,12 @@ def hover_rows(flight, case: int) -> np.ndarray:
 
 @needs_rflymad
 def test_rflymad_hover_thrust_carries_the_weight(rflymad_flights):
-    """The README's hover check from the config's numbers: m g / 4 on the quadratic curve is
+    """The README's hover check from the config's numbers: m g / 4 on the rotor_speed curve is
     s = 0.2646 (PWM 1264.6), the logs hover at 1264-1265 us, and 4 rotors' thrust at the logged
     hover PWM equals the weight within 1 %."""
     config, flights = rflymad_flights
-    af, curve = config.airframe, config.log.thrust
-    assert curve.c_t is not None and curve.a is not None and curve.b is not None
-    s_hover = (np.sqrt(af.mass * af.gravity / 4 / curve.c_t) - curve.b) / curve.a
+    af, curve = config.airframe, config.log.thrust.parameters
+    s_hover = (np.sqrt(af.mass * af.gravity / 4 / curve["c_t"]) - curve["b"]) / curve["a"]
     assert s_hover == pytest.approx(0.2646, abs=2e-4)
     assert len(flights) == 7
     for case, flight in flights.items():
@@ -514,12 +567,12 @@ def test_rflymad_battery_estimates_and_setpoints(rflymad_flights):
 @needs_shared
 def test_shared_folder_thrust_is_unchanged_without_the_new_keys():
     """The shared ulog2csv folder (battery_status: a constant 16 V; no set-points, no
-    sensor_combined): f is the quadratic curve of the logged PWM, exactly as before these keys
+    sensor_combined): f is the rotor_speed curve of the logged PWM, exactly as before these keys
     existed, and stays bit-identical with stop_below 0 or voltage 16 given."""
     config = load_config(packaged_config("px4-quadx"))
     raw = flightlog.read_raw(SHARED_LOG)
     flight = flightlog.align(raw, config.log, config.airframe.f_max)
-    expected = hand_quadratic(flight.command, 1.105e-5, 1148.0, -141.4)
+    expected = hand_rotor_speed(flight.command, 1.105e-5, 1148.0, -141.4)
     np.testing.assert_array_equal(flight.f, expected)
     assert np.all(flight.voltage == 16.0)
     assert flight.thrust_info["pwm_source"] == ["config"]

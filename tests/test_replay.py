@@ -359,9 +359,9 @@ def test_motor_count_differs_from_the_airframe(tmp_path):
 @pytest.mark.parametrize(
     ("thrust", "message"),
     [
-        ({"model": "quadratic", "c_t": -1e-5, "a": 1148.0, "b": 0.0}, r"negative thrust"),
+        ({"model": "rotor_speed", "c_t": -1e-5, "a": 1148.0, "b": 0.0}, r"negative thrust"),
         ({"model": "thr_mdl_fac", "fac": 1.5}, r"negative thrust"),
-        ({"model": "cubic"}, r"log\.thrust\.model: expected one of thr_mdl_fac, quadratic"),
+        ({"model": "cubic"}, r"log\.thrust\.model: expected one of thr_mdl_fac, rotor_speed"),
     ],
 )
 def test_bad_thrust_models(quad_step, thrust, message):

@@ -9,6 +9,7 @@ import time
 import h5py
 import numpy as np
 import pytest
+import reference as ref
 from click.testing import CliRunner
 from quadcap import _core
 from quadcap.cli import main
@@ -111,27 +112,48 @@ def test_airframe_and_faults_are_a_complete_scenario(write_yaml, tmp_path):
         assert f["assessment"].attrs["fit_family"] == "multilinear"
 
 
+def k_of(fault: Fault, t) -> np.ndarray:
+    return ref.health_at(fault.times, fault.health, t)
+
+
 def test_schedules_as_knots():
     step = Fault(1, (1.0, 1.0), (1.0, 0.5))
-    assert step.at(np.array([0.0, 0.999, 1.0, 5.0])).tolist() == [1.0, 1.0, 0.5, 0.5]
+    assert k_of(step, [0.0, 0.999, 1.0, 5.0]).tolist() == [1.0, 1.0, 0.5, 0.5]
     held = Fault(1, (1.0, 2.0), (0.8, 0.4))  # held outside the knots
-    np.testing.assert_allclose(held.at(np.array([0.0, 1.5, 3.0])), [0.8, 0.6, 0.4])
+    np.testing.assert_allclose(k_of(held, [0.0, 1.5, 3.0]), [0.8, 0.6, 0.4])
     for f in (step, held):
         c = _core.HealthSchedule(list(f.times), list(f.health))
         for t in (0.0, 0.5, 1.0, 1.25, 2.0, 9.0):
-            assert c.at(t) == pytest.approx(float(f.at(np.array(t))), abs=1e-15)
+            assert c.at(t) == pytest.approx(float(k_of(f, t)), abs=1e-15)
 
 
-def test_ramp_and_step_become_knots(paper):
+def test_each_fault_shape_becomes_knots(paper):
+    """Each shape of variants.FAULT_SHAPES against its k(t) written out by hand, through the
+    knots it hands the C++ HealthSchedule."""
     s = paper(
         faults=[
             {"rotor": 1, "ramp": {"start": 1.0, "rate": 0.2, "floor": 0.5}},
+            {"rotor": 2, "points": [[0.5, 1.0], [1.5, 0.6], [1.5, 0.4], [2.5, 0.9]]},
             {"rotor": 4, "step": {"at": 2.0, "to": 0.3}},
         ]
     )
-    ramp, step = s.faults
-    np.testing.assert_allclose(ramp.at(np.array([0.5, 1.0, 2.0, 3.5, 9.0])), [1, 1, 0.8, 0.5, 0.5])
-    assert step.at(np.array(2.0)) == 0.3 and s.onset == 1.0
+    ramp, points, step = s.faults
+    t = np.array([0.0, 0.5, 1.0, 1.49, 1.5, 2.0, 2.5, 3.5, 9.0])
+    cases = [
+        (ramp, np.clip(1.0 - 0.2 * (t - 1.0), 0.5, 1.0)),
+        (
+            points,  # the repeated time 1.5 is a jump from 0.6 to 0.4
+            np.where(
+                t < 1.5, np.interp(t, [0.5, 1.5], [1.0, 0.6]), np.interp(t, [1.5, 2.5], [0.4, 0.9])
+            ),
+        ),
+        (step, np.where(t < 2.0, 1.0, 0.3)),
+    ]
+    for fault, expected in cases:
+        np.testing.assert_allclose(k_of(fault, t), expected, atol=1e-15)
+        c = _core.HealthSchedule(list(fault.times), list(fault.health))
+        np.testing.assert_allclose([c.at(x) for x in t], expected, atol=1e-15)
+    assert s.onset == 0.5  # the points schedule starts falling at its first knot
 
 
 # ---------------------------------------------------------------- tracking

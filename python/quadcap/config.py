@@ -44,6 +44,14 @@ from quadcap.schema import (
     reference,
     resolve_path,
 )
+from quadcap.variants import (
+    FAULT_SHAPES,
+    THRUST_MODELS,
+    renamed_thrust_model,
+    thrust_doc,
+    thrust_keys,
+    thrust_parameters,
+)
 
 # ---------------------------------------------------------------- defaults (one home)
 
@@ -85,7 +93,6 @@ SURROGATES = (*FIT_COEFFICIENTS, SURROGATE)
 DEFAULT_K_RANGE = (0.6, 1.0)  # health box of the fits: hover needs every paper rotor > 0.627
 DEFAULT_SAMPLES = 300  # damage cases of a fit (the paper's table 2)
 DEFAULT_FOLDS = 5  # cross-validation folds of a fit
-SCHEDULES = ("step", "ramp", "points")
 # The longest run a config may ask for: a step writes about 0.3 kB of results (1.5 GB at the
 # limit); `quadcap simulate` holds only a stretch of them in memory (scenario.CHUNK_STEPS).
 MAX_STEPS = 5_000_000
@@ -703,23 +710,12 @@ def parse_estimator(data: Any, airframe: Airframe) -> Estimator:
 
 @dataclass(frozen=True)
 class Fault:
+    """One rotor's health schedule as the knots of a piecewise-linear k(t), whatever shape the
+    config gave (variants.FAULT_SHAPES): what the C++ core's HealthSchedule takes."""
+
     rotor: int  # 1-based
     times: tuple[float, ...]  # knots of the piecewise-linear health k(t), s
     health: tuple[float, ...]
-
-    def at(self, t: np.ndarray) -> np.ndarray:
-        """k(t), held outside the knots, right-continuous at jumps (the C++ rule)."""
-        t = np.asarray(t, dtype=float)
-        times, health = np.array(self.times), np.array(self.health)
-        j = np.searchsorted(times, t, side="right") - 1  # last knot with times[j] <= t
-        out = np.where(j < 0, health[0], health[np.clip(j, 0, None)])
-        if len(times) > 1:
-            inner = (j >= 0) & (j < len(times) - 1)
-            jj = np.clip(j, 0, len(times) - 2)
-            t0, t1 = times[jj], times[jj + 1]
-            w = np.where(t1 > t0, (t - t0) / np.where(t1 > t0, t1 - t0, 1.0), 1.0)
-            out = np.where(inner, health[jj] + w * (health[jj + 1] - health[jj]), out)
-        return out
 
     @property
     def onset(self) -> float | None:
@@ -730,45 +726,20 @@ class Fault:
         return None
 
 
-STEP = Table(
-    "step",
-    "k jumps from 1 to `to` at `at`.",
-    (
-        Key("at", "number", doc="time of the jump", unit="s", minimum=0.0),
-        Key("to", "number", doc="health after it", unit="1", minimum=0.0, maximum=1.0),
-    ),
-)
-RAMP = Table(
-    "ramp",
-    "k = 1 - rate (t - start), held at `floor`.",
-    (
-        Key("start", "number", doc="start of the decline", unit="s", minimum=0.0),
-        Key("rate", "number", doc="health lost per second", unit="1/s", positive=True),
-        Key("floor", "number", 0.0, "lowest health", "1", minimum=0.0, maximum=1.0),
-    ),
-)
 FAULT = Table(
     "faults[i]",
     "One rotor's health schedule k(t) (an item of `faults`): `rotor` plus exactly one of "
-    "`step`, `ramp`, `points`.",
+    + ", ".join(f"`{name}`" for name in FAULT_SHAPES)
+    + ".",
     (
         Key("rotor", "integer", doc="which rotor (1-based)", minimum=1),
-        Key("step", "table", None, table=STEP),
-        Key("ramp", "table", None, table=RAMP),
-        Key(
-            "points",
-            "any",
-            None,
-            "piecewise-linear [[t0, k0], [t1, k1], ...], held outside, a repeated time is a jump",
-            "s, 1",
-            type_text="list of [t, k] pairs",
-        ),
+        *(shape.key for shape in FAULT_SHAPES.values()),
     ),
 )
 
 
 def _fault(data: Any, rotors: int, path: str) -> Fault:
-    given = [s for s in SCHEDULES if isinstance(data, dict) and data.get(s) is not None]
+    given = [s for s in FAULT_SHAPES if isinstance(data, dict) and data.get(s) is not None]
     v = FAULT.read(data, path)
     rotor = v["rotor"]
     if not 1 <= rotor <= rotors:
@@ -778,32 +749,10 @@ def _fault(data: Any, rotors: int, path: str) -> Fault:
     if len(given) != 1:
         which = ", ".join(given) if given else "none"
         raise ConfigError(
-            f"{path}: expected exactly one schedule of step, ramp, points, got {which}"
+            f"{path}: expected exactly one schedule of {', '.join(FAULT_SHAPES)}, got {which}"
         )
-    times: tuple[float, ...]
-    health: tuple[float, ...]
-    if given[0] == "step":
-        s = v["step"]
-        times, health = (s["at"], s["at"]), (1.0, s["to"])
-    elif given[0] == "ramp":
-        s = v["ramp"]
-        times, health = (s["start"], s["start"] + (1.0 - s["floor"]) / s["rate"]), (1.0, s["floor"])
-    else:
-        where = f"{path}.points"
-        points = check_list(v["points"], where, what="[t, k] pairs")
-        if not points:
-            raise ConfigError(f"{where}: expected a list of [t, k] pairs, got []")
-        ts: list[float] = []
-        ks: list[float] = []
-        for i, p in enumerate(points):
-            if not isinstance(p, (list, tuple)) or len(p) != 2:
-                raise ConfigError(f"{where}[{i}]: expected a pair [t, k], got {describe(p)}")
-            t = check_number(p[0], f"{where}[{i}][0]")
-            if ts and t < ts[-1]:
-                raise ConfigError(f"{where}[{i}][0]: times must not decrease, got {t} < {ts[-1]}")
-            ts.append(t)
-            ks.append(check_number(p[1], f"{where}[{i}][1]", minimum=0.0, maximum=1.0))
-        times, health = tuple(ts), tuple(ks)
+    name = given[0]
+    times, health = FAULT_SHAPES[name].knots(v[name], f"{path}.{name}")
     return Fault(int(rotor), tuple(map(float, times)), tuple(map(float, health)))
 
 
@@ -1058,27 +1007,22 @@ def parse_assessment(data: Any, base: Path, rotors: int) -> Assessment:
 
 COMMAND_TOPICS = ("actuator_motors", "actuator_outputs")  # PX4 >= 1.14 normalised, then PWM
 RATE_TOPICS = ("vehicle_angular_velocity", "sensor_combined")
-THRUST_MODELS = ("thr_mdl_fac", "quadratic")
 
 
 @dataclass(frozen=True)
 class ThrustModel:
-    """Logged motor command -> thrust (N) through the throttle s in [0, 1]: ``quadratic``
-    f = c_t max(a s + b, 0)^2, or ``thr_mdl_fac`` f = f_max ((1 - fac) s + fac s^2).
+    """Logged motor command -> thrust (N) through the throttle s in [0, 1], by the curve of
+    `model` (variants.THRUST_MODELS) with that model's `parameters` (None: left to the log's
+    parameter or the airframe, as the model's keys say).
 
     The rotor is stopped (f = 0) below ``stop_below`` and whenever its motor is (PWM below the
     minimum, e.g. 900 us disarmed, or a NaN normalised command), whatever the curve gives there.
     With ``voltage`` V_ref and a logged battery voltage V, the curve is compensated for the
-    battery: ``quadratic`` w = a s V / V_ref + b (a = C_b U_b in CopterSim's motor model, U_b the
-    battery voltage), ``thr_mdl_fac`` f scaled by (V / V_ref)^2; rows without a logged voltage
-    keep the uncompensated curve."""
+    battery (each model's own way; a = C_b U_b of ``rotor_speed`` is CopterSim's motor model,
+    U_b the battery voltage); rows without a logged voltage keep the uncompensated curve."""
 
     model: str
-    c_t: float | None  # N s^2 (quadratic)
-    a: float | None  # rad/s per unit throttle (quadratic)
-    b: float | None  # rad/s (quadratic)
-    fac: float | None  # thr_mdl_fac; None: the log's THR_MDL_FAC parameter
-    f_max: float | None  # N (thr_mdl_fac); None: each rotor's airframe f_max
+    parameters: dict[str, float | None]  # the model's own keys of log.thrust
     stop_below: float = 0.0  # throttle below which the rotor is stopped, in [0, 1)
     voltage: float | None = None  # V: battery voltage the curve holds at; None: no compensation
 
@@ -1120,31 +1064,10 @@ class LogSettings:
 THRUST = Table(
     "thrust",
     "Thrust from the throttle s in [0, 1] (s = (PWM - min) / (max - min) clipped, or the "
-    "normalised `actuator_motors` command). `quadratic`: f = c_t max(a s + b, 0)^2 (rotor speed "
-    "a s + b floored at 0); `thr_mdl_fac`: PX4's f = f_max ((1 - fac) s + fac s^2). f = 0 below "
-    "`stop_below` and while the motor is stopped (PWM below min, NaN normalised command). With "
-    "`voltage` and the log's `battery_status`, the curve follows the battery voltage V: "
-    "`quadratic` w = a s V / voltage + b, `thr_mdl_fac` f times (V / voltage)^2.",
+    "normalised `actuator_motors` command). " + thrust_doc(),
     (
-        Key("model", "choice", "thr_mdl_fac", "thrust model", choices=THRUST_MODELS),
-        Key("c_t", "number", None, "quadratic: thrust coefficient", "N s^2"),
-        Key("a", "number", None, "quadratic: rotor speed per unit throttle", "rad/s"),
-        Key("b", "number", None, "quadratic: rotor speed at zero throttle", "rad/s"),
-        Key(
-            "fac",
-            "number",
-            Derived("the log's THR_MDL_FAC parameter"),
-            "thr_mdl_fac: THR_MDL_FAC",
-            "1",
-        ),
-        Key(
-            "f_max",
-            "number",
-            Derived("each rotor's airframe f_max"),
-            "thr_mdl_fac: thrust at full throttle",
-            "N",
-            positive=True,
-        ),
+        Key("model", "choice", "thr_mdl_fac", "thrust model", choices=tuple(THRUST_MODELS)),
+        *thrust_keys(),
         Key(
             "stop_below",
             "number",
@@ -1298,6 +1221,10 @@ LOG = Table(
 
 
 def parse_log(data: Any, rotors: int) -> LogSettings:
+    thrust = data.get("thrust") if isinstance(data, dict) else None
+    renamed_thrust_model(
+        thrust.get("model") if isinstance(thrust, dict) else None, "log.thrust.model"
+    )
     v = LOG.read(data, "log")
     motors = list(range(1, rotors + 1))
     if v["motors"] is not None:
@@ -1320,10 +1247,7 @@ def parse_log(data: Any, rotors: int) -> LogSettings:
             f"log.pwm.from_log: expected true or false, got {describe(pwm['from_log'])}"
         )
     t = v["thrust"]
-    if t["model"] == "quadratic":
-        for name in ("c_t", "a", "b"):
-            if t[name] is None:
-                raise ConfigError(f"log.thrust.{name}: missing (required by the quadratic model)")
+    parameters = thrust_parameters(t["model"], t.values, t.given, "log.thrust")
     e = v["events"]
     return LogSettings(
         motors=tuple(int(m) for m in motors),
@@ -1332,7 +1256,7 @@ def parse_log(data: Any, rotors: int) -> LogSettings:
         pwm_min=pwm["min"],
         pwm_max=pwm["max"],
         pwm_from_log=pwm["from_log"],
-        thrust=ThrustModel(**{k.name: t[k.name] for k in THRUST.keys}),  # keys = its fields
+        thrust=ThrustModel(t["model"], parameters, t["stop_below"], t["voltage"]),
         events=EventRule(**{k.name: e[k.name] for k in EVENTS.keys}),
     )
 

@@ -24,6 +24,7 @@ import contextlib
 import io
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -34,6 +35,7 @@ from pyulog import ULog
 
 from quadcap.config import COMMAND_TOPICS, RATE_TOPICS, LogSettings, ThrustModel
 from quadcap.schema import ConfigError, memory_limit
+from quadcap.variants import THRUST_MODELS
 
 ATTITUDE = "vehicle_attitude"
 POSITION = "vehicle_local_position"
@@ -534,24 +536,22 @@ def thrust(
     model: ThrustModel,
     s: np.ndarray,
     f_max: np.ndarray,
-    fac: float,
+    parameters: Mapping[str, Any],
     ratio: np.ndarray | float = 1.0,
 ) -> np.ndarray:
-    """Thrust (N) at throttle s (rows: samples, columns: rotors with airframe f_max); `ratio`
-    is V / V_ref of each row (1: uncompensated); 0 below the model's stop_below."""
-    if model.model == "quadratic":
-        assert model.c_t is not None and model.a is not None and model.b is not None
-        f = model.c_t * np.maximum(model.a * s * ratio + model.b, 0.0) ** 2
-    else:
-        top = f_max if model.f_max is None else np.full_like(f_max, model.f_max)
-        f = top * ((1.0 - fac) * s + fac * s**2) * np.square(ratio)
+    """Thrust (N) at throttle s (rows: samples, columns: rotors with airframe f_max) by the
+    model's curve with its resolved `parameters` (_thrust_parameters); `ratio` is V / V_ref of
+    each row (1: uncompensated); 0 below the model's stop_below."""
+    f = THRUST_MODELS[model.model].curve(parameters, s, f_max, ratio)
     return np.where(s < model.stop_below, 0.0, f)
 
 
-def check_thrust_model(model: ThrustModel, f_max: np.ndarray, fac: float, where: str) -> None:
+def check_thrust_model(
+    model: ThrustModel, f_max: np.ndarray, parameters: Mapping[str, Any], where: str
+) -> None:
     """ConfigError when the model gives negative thrust anywhere on s in [0, 1]."""
     s = np.linspace(0.0, 1.0, 101)
-    f = thrust(model, s[:, None], np.asarray(f_max)[None, :], fac)
+    f = thrust(model, s[:, None], np.asarray(f_max)[None, :], parameters)
     worst = np.unravel_index(np.argmin(f), f.shape)
     if f[worst] < 0:
         raise ConfigError(
@@ -616,7 +616,8 @@ def check_finite(
 
 def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     """States and thrust commands of a raw log on the clock of its body-rate topic, inside the
-    flight window. `f_max` (N, airframe order) scales the thr_mdl_fac model."""
+    flight window. `f_max` (N, airframe order) is the rotors' thrust at full throttle, for a
+    thrust model that scales with it (thr_mdl_fac)."""
     m = len(f_max)
     if len(settings.motors) != m or sorted(settings.motors) != list(range(1, m + 1)):
         raise ConfigError(
@@ -704,10 +705,10 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     else:
         stopped = np.isnan(command)  # PX4 logs a stopped motor as NaN
         throttle = np.clip(np.nan_to_num(command, nan=0.0), 0.0, 1.0)
-    fac = _fac(log, settings.thrust, info)
-    check_thrust_model(settings.thrust, f_max, fac, "log.thrust")
+    parameters = _thrust_parameters(log, settings.thrust, info)
+    check_thrust_model(settings.thrust, f_max, parameters, "log.thrust")
     voltage, ratio = _compensation(log, settings.thrust, time, info)
-    f = thrust(settings.thrust, throttle, np.asarray(f_max)[None, :], fac, ratio)
+    f = thrust(settings.thrust, throttle, np.asarray(f_max)[None, :], parameters, ratio)
     f[stopped] = 0.0
     info["stop_below"] = settings.thrust.stop_below
     rate = RATE_FIELDS[rate_topic]
@@ -737,18 +738,24 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     )
 
 
-def _fac(log: RawLog, model: ThrustModel, info: dict[str, Any]) -> float:
-    """THR_MDL_FAC of the thr_mdl_fac model (the config's, else the log's); 0 otherwise."""
-    if model.model != "thr_mdl_fac":
-        return 0.0
-    if model.fac is not None:
-        fac, info["fac_source"] = model.fac, "config"
-    elif "THR_MDL_FAC" in log.parameters:
-        fac, info["fac_source"] = log.parameters["THR_MDL_FAC"], "log parameter THR_MDL_FAC"
-    else:
-        raise ConfigError(f"log.thrust.fac: not given, and {log.path} has no THR_MDL_FAC parameter")
-    info["fac"] = fac
-    return fac
+def _thrust_parameters(log: RawLog, model: ThrustModel, info: dict[str, Any]) -> dict[str, Any]:
+    """The model's parameters: the config's, else (for a key with a log parameter, such as
+    thr_mdl_fac's fac) the log's; `info` records each such value and where it came from."""
+    out = dict(model.parameters)
+    for name, parameter in THRUST_MODELS[model.model].log_parameters.items():
+        if out[name] is not None:
+            info[f"{name}_source"] = "config"
+        elif parameter in log.parameters:
+            out[name], info[f"{name}_source"] = (
+                log.parameters[parameter],
+                f"log parameter {parameter}",
+            )
+        else:
+            raise ConfigError(
+                f"log.thrust.{name}: not given, and {log.path} has no {parameter} parameter"
+            )
+        info[name] = out[name]
+    return out
 
 
 def _compensation(

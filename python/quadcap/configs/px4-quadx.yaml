@@ -20,7 +20,7 @@ log:
   rates: auto                 # vehicle_angular_velocity, else sensor_combined (gyro_rad)
   pwm: {min: 1000, max: 2000, from_log: true}   # us; the log's PWM_MAIN_MIN/MAX win when present
   thrust:                     # throttle s = (PWM - min) / (max - min) in [0, 1]
-    model: quadratic          # f = c_t max(a s + b, 0)^2 (rotor speed a s + b, rad/s)
+    model: rotor_speed        # f = c_t max(a s + b, 0)^2 (rotor speed a s + b, rad/s)
     c_t: 1.105e-5             # N s^2
     a: 1148.0                 # C_b U_b, rad/s
     b: -141.4                 # w_b, rad/s

@@ -24,7 +24,7 @@ log:
   # PWM_MAIN_MIN/MAX (1075/1950) are the autopilot's settings and do not apply to the simulator.
   pwm: {min: 1000, max: 2000, from_log: false}   # us
   thrust:                     # throttle s = (PWM - 1000) / 1000 in [0, 1]
-    model: quadratic          # f = c_t max(a s + b, 0)^2 (rotor speed a s + b, rad/s)
+    model: rotor_speed        # f = c_t max(a s + b, 0)^2 (rotor speed a s + b, rad/s)
     c_t: 1.6575e-5            # N s^2
     a: 1197.53                # rad/s per unit throttle
     b: 238.2                  # rad/s

@@ -6,7 +6,7 @@ version 1 file, from the format's specification
 and `quadcap replay` read it back. PX4's frames: the attitude quaternion (w, x, y, z) rotates
 body FRD into NED; local position is NED (z = -h, vz = -v_h). Each topic has its own rate and
 timestamp jitter and the small noise of what PX4's estimator would log; motor commands are PWM
-(`actuator_outputs`) through the inverse of the config's quadratic thrust curve (rounded to
+(`actuator_outputs`) through the inverse of the config's rotor_speed thrust curve (rounded to
 whole microseconds) or normalised `actuator_motors` through the inverse THR_MDL_FAC model, in
 the config's motor order (`log.motors`). Each scheduled fault is a logged message at its onset.
 
@@ -48,7 +48,7 @@ class LogPlan:
     )  # standard deviations (rad, rad/s, m, m/s) of what PX4's estimator would log
     commands: str = "actuator_outputs"  # or actuator_motors
     pwm: tuple[float, float] = (1000.0, 2000.0)
-    quadratic: tuple[float, float, float] = (1.105e-5, 1148.0, -141.4)  # c_t, a, b
+    rotor_speed: tuple[float, float, float] = (1.105e-5, 1148.0, -141.4)  # c_t, a, b
     fac: float = 0.3  # THR_MDL_FAC (actuator_motors)
     f_max: float | np.ndarray = 6.125  # N, thr_mdl_fac scale (one, or per motor output)
     ground: float = 0.0  # s of disarmed ground time before take-off (PWM 900, landed)
@@ -104,7 +104,7 @@ def _stamps(
 
 
 def pwm_from_thrust(f: np.ndarray, plan: LogPlan) -> np.ndarray:
-    c_t, a, b = plan.quadratic
+    c_t, a, b = plan.rotor_speed
     s = (np.sqrt(np.maximum(f, 0.0) / c_t) - b) / a
     lo, hi = plan.pwm
     return np.round(lo + np.clip(s, 0.0, 1.0) * (hi - lo))
@@ -372,25 +372,25 @@ WARNING = 4  # syslog level of the fault messages
 
 
 def plan_for(config: Any, seed: int) -> LogPlan:
-    """How a flight of `config` is logged so that `quadcap replay --config` reads it as the
-    config's `log` section says: its motor order, its thrust model (quadratic: PWM in
+    """How a flight of `config` is logged so that a replay with that config reads it as the
+    config's `log` section says: its motor order, its thrust model (rotor_speed: PWM in
     actuator_outputs between log.pwm's limits; thr_mdl_fac: normalised actuator_motors) and
     the logged values' noise drawn from `seed`."""
     log, af = config.log, config.airframe
     thrust = log.thrust
-    f_max = af.f_max[[r - 1 for r in log.motors]] if thrust.f_max is None else thrust.f_max
-    if thrust.model == "quadratic":
-        assert thrust.c_t is not None and thrust.a is not None and thrust.b is not None
+    p = thrust.parameters
+    f_max = af.f_max[[r - 1 for r in log.motors]] if p.get("f_max") is None else p["f_max"]
+    if thrust.model == "rotor_speed":
         return LogPlan(
             commands="actuator_outputs",
             pwm=(log.pwm_min, log.pwm_max),
-            quadratic=(thrust.c_t, thrust.a, thrust.b),
+            rotor_speed=(p["c_t"], p["a"], p["b"]),
             seed=seed,
             motors=tuple(log.motors),
         )
     return LogPlan(
         commands="actuator_motors",
-        fac=0.3 if thrust.fac is None else thrust.fac,
+        fac=0.3 if p.get("fac") is None else p["fac"],
         f_max=np.asarray(f_max, dtype=float),
         seed=seed,
         motors=tuple(log.motors),
