@@ -11,12 +11,29 @@
 namespace py = pybind11;
 using quadcap::CertifiedMargin;
 using quadcap::FacetTable;
+using quadcap::FacetTableBuild;
 using quadcap::Matrix;
 using quadcap::Vector;
 using quadcap_bindings::Bounds;
 using quadcap_bindings::per_rotor;
 
 void bind_facet_table(py::module_& m) {
+    py::class_<FacetTableBuild>(
+        m, "FacetTableBuild", "Where a table build's time went (wall seconds) and each phase's work.")
+        .def_readonly("zonotope", &FacetTableBuild::zonotope, "generators (before enumerating)")
+        .def_readonly("enumeration", &FacetTableBuild::enumeration,
+                      "planes visited and rows collected")
+        .def_readonly("bounds", &FacetTableBuild::bounds, "pruning: per-rotor health bounds")
+        .def_readonly("candidates", &FacetTableBuild::candidates,
+                      "pruning: the candidates' dominance")
+        .def_readonly("pairwise", &FacetTableBuild::pairwise,
+                      "pruning: the survivors' dominance of each other")
+        .def_readonly("nodes", &FacetTableBuild::nodes, "prefixes of generators extended")
+        .def_readonly("planes", &FacetTableBuild::planes, "planes that closed a hyperplane")
+        .def_readonly("sweeps", &FacetTableBuild::sweeps, "sweeps of the bounds' propagation")
+        .def_readonly("survivors", &FacetTableBuild::survivors,
+                      "pieces left after the candidates' dominance (-1: not run)");
+
     py::class_<FacetTable, std::shared_ptr<FacetTable>>(
         m, "FacetTable",
         "Exact margins under rotor damage k in [0, 1]^m (docs/method.md §4.4; rotor i's column\n"
@@ -70,6 +87,8 @@ void bind_facet_table(py::module_& m) {
                                "per-rotor k below which the clipped margin is 0")
         .def_property_readonly("health_high", &FacetTable::health_high,
                                "per-rotor k above which the clipped margin is 0")
+        .def_property_readonly("build_profile", &FacetTable::build_profile,
+                               "where the build's time went (FacetTableBuild)")
         .def_property_readonly("size", &FacetTable::size, "distinct rows kept")
         .def_property_readonly("subsets", &FacetTable::subsets, "C(M, n-1), all subsets")
         .def_property_readonly("rotors", &FacetTable::rotors)

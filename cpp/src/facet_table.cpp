@@ -1,6 +1,7 @@
 #include "quadcap/facet_table.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cstring>
 
 #include "quadcap/attainable_set.hpp"
@@ -10,6 +11,10 @@
 namespace quadcap {
 
 namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
 
 // The rows of one enumeration task, in the order found: W, a, b per hyperplane and the bit set of
 // the generators lying in it.
@@ -21,10 +26,13 @@ struct RowCollector {
     std::vector<double> rows;
     std::vector<std::uint64_t> in_plane;
     std::vector<std::uint32_t> rotors;
+    std::int64_t planes = 0;
+    std::int64_t nodes = 0;  // prefixes extended (for_each_facet_plane)
     bool overflow = false;
 
     void operator()(const FacetPlane& pl) {
         const int stride = 2 * m + 1;
+        ++planes;
         for (int c = 0; c < pl.leaf_count; ++c) {
             if (static_cast<std::int64_t>(rotors.size()) >= max_rows) {
                 overflow = true;
@@ -66,9 +74,12 @@ std::vector<int> identity_rotors(Eigen::Index m) {
 FacetTable::FacetTable(const Matrix& a, const Matrix& b, const Matrix& bf, const Vector& f_min,
                        const Vector& f_max, const Vector& g, double t, int steps, int threads,
                        std::int64_t max_rows) {
+    const auto start = std::chrono::steady_clock::now();
     const RecoveryZonotope z = recovery_zonotope(a, b, bf, f_min, f_max, g, t, steps);
+    const double zonotope = seconds_since(start);
     // The margin of the origin: c(k) - 0.
     build(z.generators, z.rotor_of, z.centre_per_rotor, z.centre_fixed, threads, max_rows);
+    profile_.zonotope = zonotope;
 }
 
 FacetTable::FacetTable(const Matrix& bf, const Vector& f_min, const Vector& f_max,
@@ -110,6 +121,8 @@ void FacetTable::build(const Matrix& generators, const std::vector<int>& rotor_o
     in_plane_.clear();
     row_rotors_.clear();
     rows_ = 0;
+    profile_ = FacetTableBuild{};
+    const auto start = std::chrono::steady_clock::now();
 
     if (n == 1) {  // one facet, the empty subset, normal +1
         if (generators.cols() > 0) {
@@ -137,6 +150,8 @@ void FacetTable::build(const Matrix& generators, const std::vector<int>& rotor_o
         bool overflow = false;
         for (auto& part : parts) {
             overflow = overflow || part.overflow;
+            profile_.planes += part.planes;
+            profile_.nodes += part.nodes;
             rows_ += static_cast<std::int64_t>(part.rotors.size());
             overflow = overflow || rows_ > max_rows;
             if (overflow) break;
@@ -150,6 +165,7 @@ void FacetTable::build(const Matrix& generators, const std::vector<int>& rotor_o
                                         " rows; use a smaller N (or compute the margin "
                                         "directly)");
     }
+    profile_.enumeration = seconds_since(start);
     prune();
 }
 
@@ -220,13 +236,14 @@ Pieces affine_pieces(const std::vector<double>& data, std::int64_t rows, int m) 
 // Pruning step 1, bounds: for k in the positive set every piece is > 0, so w_i k_i > -(c + the
 // largest value of the rest over the box); propagated to a fixed point (at most 50 sweeps).
 // False when no k in the box can have every piece > 0.
-bool propagate_bounds(const Pieces& pieces, HealthBound& low, HealthBound& high) {
+bool propagate_bounds(const Pieces& pieces, HealthBound& low, HealthBound& high, int& sweeps) {
     const int m = pieces.m;
     bool possible = true;
     auto most = [&](const double* piece, int t) {
         return std::max(piece[t] * low[t], piece[t] * high[t]);
     };
     for (int sweep = 0; sweep < 50 && possible; ++sweep) {
+        ++sweeps;
         bool changed = false;
         for (std::int64_t p = 0; p < pieces.count && possible; ++p) {
             const double* piece = pieces[p];
@@ -328,7 +345,9 @@ std::vector<std::int64_t> minimal_pieces(const Pieces& pieces, const HealthBound
 // dominates, then (up to 20000 survivors) each survivor that another survivor still kept
 // dominates (dropping j only in favour of a kept piece keeps the rule exact by transitivity).
 std::vector<char> undominated(const Pieces& pieces, const HealthBound& low,
-                              const HealthBound& high, double tolerance) {
+                              const HealthBound& high, double tolerance,
+                              FacetTableBuild& profile) {
+    const auto start = std::chrono::steady_clock::now();
     const std::int64_t count = pieces.count;
     const std::vector<std::int64_t> candidates = minimal_pieces(pieces, low, high);
     std::vector<char> is_candidate(count, 0);
@@ -346,6 +365,9 @@ std::vector<char> undominated(const Pieces& pieces, const HealthBound& low,
     std::vector<std::int64_t> survivors;
     for (std::int64_t p = 0; p < count; ++p)
         if (kept[p]) survivors.push_back(p);
+    profile.candidates = seconds_since(start);
+    profile.survivors = static_cast<std::int64_t>(survivors.size());
+    const auto pairwise = std::chrono::steady_clock::now();
     if (survivors.size() <= 20000) {
         for (std::int64_t j : survivors) {
             if ((j & 63) == 0) cancel::check();
@@ -357,6 +379,7 @@ std::vector<char> undominated(const Pieces& pieces, const HealthBound& low,
             }
         }
     }
+    profile.pairwise = seconds_since(pairwise);
     return kept;
 }
 
@@ -368,12 +391,14 @@ constexpr std::int64_t kDominanceMaxPieces = 200000;
 
 void FacetTable::prune() {
     const int m = rotors_;
+    const auto start = std::chrono::steady_clock::now();
     Pieces pieces = affine_pieces(data_, rows_, m);
     const double tolerance = 1e-13 * (pieces.scale > 0.0 ? pieces.scale : 1.0);
     low_.fill(0.0);
     high_.fill(1.0);
-    positive_possible_ = rows_ > 0 && propagate_bounds(pieces, low_, high_);
+    positive_possible_ = rows_ > 0 && propagate_bounds(pieces, low_, high_, profile_.sweeps);
     relax_bounds(low_, high_, m);
+    profile_.bounds = seconds_since(start);
     piece_data_.clear();
     pieces_ = 0;
     if (!positive_possible_) return;
@@ -382,7 +407,7 @@ void FacetTable::prune() {
         piece_data_ = std::move(pieces.w);
         return;
     }
-    const std::vector<char> kept = undominated(pieces, low_, high_, tolerance);
+    const std::vector<char> kept = undominated(pieces, low_, high_, tolerance, profile_);
     const int stride = m + 1;
     for (std::int64_t p = 0; p < pieces.count; ++p) {
         if (!kept[p]) continue;

@@ -6,7 +6,56 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Actuation', 'AssessmentSettings', 'CertifiedMargin', 'ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FitFamily', 'HealthSchedule', 'HoverReference', 'MAX_ROTORS', 'PdGains', 'ReplayResult', 'ReplaySpec', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioRun', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'binomial', 'box_qp', 'cancel', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'progress', 'recovery_degree', 'recovery_zonotope', 'reset_cancel', 'rk4_step', 'run_replay', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
+__all__: list[str] = ['Actuation', 'AssessmentSettings', 'CertifiedMargin', 'ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FacetTableBuild', 'FitFamily', 'HealthSchedule', 'HoverReference', 'MAX_ROTORS', 'PdGains', 'ReplayResult', 'ReplaySpec', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioRun', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'binomial', 'box_qp', 'cancel', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'progress', 'recovery_degree', 'recovery_zonotope', 'reset_cancel', 'rk4_step', 'run_replay', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
+class FacetTableBuild:
+    """
+    Where a table build's time went (wall seconds) and each phase's work.
+    """
+    @property
+    def bounds(self) -> float:
+        """
+        pruning: per-rotor health bounds
+        """
+    @property
+    def candidates(self) -> float:
+        """
+        pruning: the candidates' dominance
+        """
+    @property
+    def enumeration(self) -> float:
+        """
+        planes visited and rows collected
+        """
+    @property
+    def nodes(self) -> int:
+        """
+        prefixes of generators extended
+        """
+    @property
+    def pairwise(self) -> float:
+        """
+        pruning: the survivors' dominance of each other
+        """
+    @property
+    def planes(self) -> int:
+        """
+        planes that closed a hyperplane
+        """
+    @property
+    def survivors(self) -> int:
+        """
+        pieces left after the candidates' dominance (-1: not run)
+        """
+    @property
+    def sweeps(self) -> int:
+        """
+        sweeps of the bounds' propagation
+        """
+    @property
+    def zonotope(self) -> float:
+        """
+        generators (before enumerating)
+        """
 class FacetTable:
     """
     Exact margins under rotor damage k in [0, 1]^m (docs/method.md §4.4; rotor i's column
@@ -42,6 +91,11 @@ class FacetTable:
     def margins(self, k: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         """
         margin for each row of k (cases x m).
+        """
+    @property
+    def build_profile(self) -> FacetTableBuild:
+        """
+        where the build's time went (FacetTableBuild)
         """
     @property
     def centre_offsets(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:

@@ -33,18 +33,35 @@ FacetTable = _core.FacetTable
 
 # The enumeration visits each hyperplane of the generators once (docs/method.md §4.3), so its cost
 # is not the subset count C(N m, n - 1) (3.2e9 for the paper quadrotor at N = 20, done in about
-# 1 s) but the number of hyperplanes and planes, which depends on the airframe's structure
-# (4 N rows for the paper quadrotor, about N^6.5 for the hexacopters, about N^7.5 for the
-# octocopter). It is estimated by building the table at a few small N (same T) and extrapolating
-# the last two growth rates; up to SMALL_SUBSETS subsets the subset count itself bounds the work.
+# 1 s) but the prefixes it extends and the rows it collects, which depend on the airframe's
+# structure (4 N rows for the paper quadrotor, about N^6 for the hexacopters, N^7.5 for the
+# octocopter). estimate_enumeration builds the table at a few small N (same T), extrapolates
+# those counts and times each phase of the build from its cost per unit of work measured there.
+# A direct rho_T of at most SMALL_SUBSETS subsets is not estimated (it takes well under a second).
 SMALL_SUBSETS = 4_000_000
 # Refused beyond these unless allow_large (CLI: --allow-large): a table larger than this fraction
 # of physical memory, or an enumeration estimated longer than TIME_LIMIT seconds.
 MEMORY_FRACTION = 0.5
 TIME_LIMIT = 300.0
-# Calibration stops once two builds took >= 10 ms and the last this long, or after 0.5 s.
-_CALIBRATION_SECONDS = 0.1
+# Calibration builds these N (below the target) while their predicted cost, in _NOMINAL seconds,
+# adds up to at most _CALIBRATION_BUDGET (so that the points, and the estimated rows, do not
+# depend on the machine's load), and stops after _CALIBRATION_WALL seconds in any case.
 _CALIBRATION_STEPS = (1, 2, 3, 4, 5, 6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48)
+_CALIBRATION_BUDGET = 0.5
+_CALIBRATION_WALL = 2.0
+# Seconds per unit of work of each phase of a table build (FacetTableBuild) on a 2-core machine
+# with the build's threads to itself. Only the calibration's budget and the phases no
+# calibration build timed use them; the estimate scales them by the speed measured there.
+_NOMINAL = {"enumeration": 8e-9, "pieces": 1.5e-9, "candidates": 0.5e-9, "pairwise": 0.5e-9}
+_TIMEABLE = 0.01  # a phase timed shorter than this (one preemption may double it) is not used
+# A collected row costs about as much as this many extended prefixes (its weights over all
+# generators, and its memory): measured on the hexacopters (prefixes dominate) and the
+# octocopter (rows dominate at N >= 5).
+_ROW_WORK = 2.5
+# facet_table.cpp's pruning: dominance only up to this many pieces (2 per row), the survivors'
+# pairwise step only up to this many survivors.
+_DOMINANCE_MAX_PIECES = 200_000
+_PAIRWISE_MAX_SURVIVORS = 20_000
 
 
 # A build estimated longer than this is stated before it starts (`announce`). The estimate
@@ -86,19 +103,19 @@ def _estimated_call(est: EnumerationEstimate | None, what: str, func: Any, *args
 @dataclass(frozen=True)
 class EnumerationEstimate:
     """Size and time of an N-step enumeration: rows (hyperplanes, the facet table's rows), the
-    table's peak memory in bytes, seconds on `threads` cores, and how it was obtained."""
+    table's peak memory in bytes, seconds on `threads` cores, and how it was obtained;
+    seconds_each holds the estimated seconds of N = 1 .. steps."""
 
     steps: int
     rows: float
     bytes: float
     seconds: float
     basis: str
-    time_exponent: float  # seconds grow as N^time_exponent near N
+    seconds_each: tuple[float, ...] = ()
 
     def seconds_up_to_n(self) -> float:
         """Time of the enumerations for every N = 1 .. steps (`quadcap rho-convergence`)."""
-        p, n = self.time_exponent, self.steps
-        return self.seconds * sum((i / n) ** p for i in range(1, n + 1))
+        return sum(self.seconds_each) if self.seconds_each else self.seconds
 
 
 def _matrix(value: Any, name: str, ndim: int) -> np.ndarray:
@@ -137,58 +154,163 @@ def physical_memory() -> float:
     return memory_limit()
 
 
+@dataclass(frozen=True)
+class _Build:
+    """One calibration build: its N, the work counts of its table (FacetTableBuild), the wall
+    seconds of each phase, and the wall seconds outside them (call, threads, generators)."""
+
+    steps: int
+    rows: int
+    nodes: int
+    sweeps: int
+    survivors: int  # after the candidates' dominance; -1 where that step did not run
+    seconds: dict[str, float]
+    fixed: float
+
+
+def _work(
+    steps: int, rotors: int, rows: float, nodes: float, sweeps: float, survivors: float
+) -> dict[str, float]:
+    """Units of work of each phase of a table build (facet_table.cpp): extended prefixes and
+    collected rows times the generators; the pieces' bounds, sweeps x m^2 per piece; the
+    candidates' minima (corners and 256 samples) and dominance, m per piece and point; the
+    survivors' pairwise dominance, m per pair. survivors < 0: no dominance step."""
+    generators = steps * rotors
+    pieces = 2.0 * rows
+    work = {
+        "enumeration": generators * (nodes + _ROW_WORK * rows),
+        "pieces": pieces * (sweeps * rotors**2 + 64),
+        "candidates": 0.0,
+        "pairwise": 0.0,
+    }
+    if survivors >= 0 and 0 < pieces <= _DOMINANCE_MAX_PIECES:
+        corners = 2**rotors if rotors <= 10 else 0
+        work["candidates"] = pieces * (corners + 256) * rotors
+        if survivors <= _PAIRWISE_MAX_SURVIVORS:
+            work["pairwise"] = survivors**2 * rotors
+    return work
+
+
+def _nominal_seconds(work: dict[str, float]) -> float:
+    return sum(_NOMINAL[phase] * units for phase, units in work.items())
+
+
+def _grown(points: list[tuple[int, float]], steps: int, bound: Callable[[int], float]) -> float:
+    """A count at `steps` from its values at smaller N (points, increasing N): a power of N
+    through the last two nonzero values, growing at most as `bound` (the count of subsets
+    that can hold it) from the last one; `bound` itself without a nonzero value."""
+    nonzero = [(n, c) for n, c in points if c > 0 and n < steps]
+    if not nonzero or bound(nonzero[-1][0]) <= 0:
+        return float(bound(steps))
+    n_b, c_b = nonzero[-1]
+    exponent = math.log(bound(steps) / bound(n_b)) / math.log(steps / n_b)
+    if len(nonzero) >= 2:
+        n_a, c_a = nonzero[-2]
+        exponent = min(max(math.log(c_b / c_a) / math.log(n_b / n_a), 0.0), exponent)
+    return c_b * (steps / n_b) ** exponent
+
+
+def _predicted(builds: list[_Build], steps: int, states: int, rotors: int) -> tuple[float, dict]:
+    """(rows, work per phase) of the build at `steps`, extrapolated from the calibration's."""
+    rows = _grown(
+        [(b.steps, b.rows) for b in builds], steps, lambda n: subset_count(states, rotors, n)
+    )
+    nodes = _grown(
+        [(b.steps, b.nodes) for b in builds],
+        steps,
+        lambda n: math.comb(n * rotors, max(states - 2, 0)),
+    )
+    pruned = [b for b in builds if 0 < 2 * b.rows <= _DOMINANCE_MAX_PIECES]
+    share, sweeps = 1.0, 1.0
+    if pruned:  # the share of pieces left for the pairwise step, as in the last pruned build
+        last = pruned[-1]
+        share = last.survivors / (2.0 * last.rows) if last.survivors >= 0 else -1.0
+    with_rows = [b for b in builds if b.rows > 0]
+    if with_rows:
+        sweeps = float(max(with_rows[-1].sweeps, 1))
+    survivors = share * 2.0 * rows if share >= 0 else -1.0
+    return rows, _work(steps, rotors, rows, nodes, sweeps, survivors)
+
+
+def _calibrate(
+    system: tuple[np.ndarray, ...], horizon: float, steps: int, threads: int
+) -> list[_Build]:
+    """Tables built at the N of _CALIBRATION_STEPS below `steps`, while their predicted work fits
+    in _CALIBRATION_BUDGET nominal seconds (and _CALIBRATION_WALL real ones)."""
+    states, rotors = system[0].shape[0], system[2].shape[1]
+    builds: list[_Build] = []
+    budget = _CALIBRATION_BUDGET
+    began = time.perf_counter()
+    for n in _CALIBRATION_STEPS:
+        if n >= steps:
+            break
+        if len(builds) >= 2 and _nominal_seconds(_predicted(builds, n, states, rotors)[1]) > budget:
+            break
+        a, b, bf, lo, hi, g = system
+        start = time.perf_counter()
+        table = _core.FacetTable.recovery(a, b, bf, lo, hi, g, horizon, n, threads=threads)
+        wall = time.perf_counter() - start
+        p = table.build_profile
+        seconds = {
+            "enumeration": p.enumeration,
+            "pieces": p.bounds,
+            "candidates": p.candidates,
+            "pairwise": p.pairwise,
+        }
+        build = _Build(
+            n, int(table.size), p.nodes, p.sweeps, p.survivors, seconds,
+            max(wall - sum(seconds.values()), 0.0),
+        )  # fmt: skip
+        builds.append(build)
+        budget -= _nominal_seconds(_work(n, rotors, build.rows, p.nodes, p.sweeps, p.survivors))
+        if time.perf_counter() - began > _CALIBRATION_WALL:
+            break
+    return builds
+
+
+def _unit_costs(builds: list[_Build], rotors: int) -> dict[str, float]:
+    """Seconds per unit of work of each phase: the median over the last three calibration builds
+    in which it took long enough to time (one preemption can double a build's time); a phase no
+    build timed gets its nominal cost scaled by the speed measured on the enumeration."""
+    measured: dict[str, float] = {}
+    for phase in _NOMINAL:
+        costs = []
+        for b in builds:
+            units = _work(b.steps, rotors, b.rows, b.nodes, b.sweeps, b.survivors)[phase]
+            if b.seconds[phase] >= _TIMEABLE and units > 0:
+                costs.append(b.seconds[phase] / units)
+        if costs:
+            measured[phase] = float(np.median(costs[-3:]))
+    speed = measured["enumeration"] / _NOMINAL["enumeration"] if "enumeration" in measured else 1.0
+    return {phase: measured.get(phase, speed * cost) for phase, cost in _NOMINAL.items()}
+
+
 def estimate_enumeration(
     system: tuple[np.ndarray, ...], horizon: float, steps: int, threads: int = 0
 ) -> EnumerationEstimate:
     """Estimated rows, memory and time of the N-step enumeration of `system` = (A, B, B_f, f_min,
-    f_max, G), from tables built at a few smaller N (docs/method.md §4.3)."""
+    f_max, G), from tables built at a few smaller N (docs/method.md §4.3): the rows and the
+    extended prefixes grow as a power of N through the last two builds (at most as the subsets
+    that hold them), and each phase of the build takes its measured cost per unit of work."""
     states, rotors = system[0].shape[0], system[2].shape[1]
-    subsets = subset_count(states, rotors, steps)
-    if subsets <= SMALL_SUBSETS:
-        seconds = subsets / 2e7  # greedy enumeration: at most every subset, ~2e7 per second
-        return EnumerationEstimate(
-            steps,
-            float(subsets),
-            table_bytes(subsets, rotors, steps * rotors),
-            seconds,
-            "bound",
-            float(states - 1),
-        )
-    points: list[tuple[int, int, float]] = []
-    spent = 0.0
-    for n in _CALIBRATION_STEPS:
-        if n >= steps:
-            break
-        start = time.perf_counter()
-        a, b, bf, lo, hi, g = system
-        table = _core.FacetTable.recovery(a, b, bf, lo, hi, g, horizon, n, threads=threads)
-        points.append((n, int(table.size), time.perf_counter() - start))
-        spent += points[-1][2]
-        timed = [p for p in points if p[2] >= 0.01]
-        if (len(timed) >= 2 and points[-1][2] >= _CALIBRATION_SECONDS) or spent >= 0.5:
-            break
-    n_b, rows_b, sec_b = points[-1]
-    # Growth exponents between the last two calibration points: rows at most as the generic
-    # C(N m, n - 1) ~ N^(n - 1); time at least as the rows and at most 4 powers of N faster
-    # (per row, the planes visited and their generators), or that bound when too few points
-    # were timed.
-    grown = [p for p in points if p[1] > 0]
-    p_rows = float(states - 1)
-    if len(grown) >= 2:
-        (n_a, rows_a, _), (n_c, rows_c, _) = grown[-2], grown[-1]
-        p_rows = min(max(math.log(rows_c / rows_a) / math.log(n_c / n_a), 1.0), states - 1.0)
-    timed = [p for p in points if p[2] >= 0.01]
-    p_time = p_rows + 4.0
-    if len(timed) >= 2:
-        (n_a, _, sec_a), (n_c, _, sec_c) = timed[-2], timed[-1]
-        measured = math.log(sec_c / sec_a) / math.log(n_c / n_a)
-        p_time = min(max(measured, p_rows), p_rows + 4.0)
-    scale = steps / n_b
-    rows = min(float(subsets), max(rows_b, 1) * scale**p_rows)
-    seconds = max(sec_b, 1e-3) * scale**p_time
-    basis = f"extrapolated from N = {', '.join(str(p[0]) for p in points)}"
+    builds = _calibrate(system, horizon, steps, threads)
+    costs = _unit_costs(builds, rotors)
+    fixed = min((b.fixed for b in builds), default=0.0)
+    measured = {b.steps: fixed + sum(b.seconds.values()) for b in builds}
+
+    def seconds_at(n: int) -> float:
+        if n in measured:
+            return measured[n]
+        work = _predicted([b for b in builds if b.steps < n], n, states, rotors)[1]
+        return fixed + sum(costs[phase] * units for phase, units in work.items())
+
+    rows = _predicted(builds, steps, states, rotors)[0]
+    each = tuple(seconds_at(n) for n in range(1, steps + 1))
+    basis = f"extrapolated from N = {', '.join(str(b.steps) for b in builds)}"
+    if not builds:
+        basis = "the subset count"
     return EnumerationEstimate(
-        steps, rows, table_bytes(rows, rotors, steps * rotors), seconds, basis, p_time
+        steps, rows, table_bytes(rows, rotors, steps * rotors), each[-1], basis, each
     )
 
 
@@ -339,7 +461,7 @@ def clipped_margins(table: Any, k: np.ndarray, steps: int, what: str) -> np.ndar
         return head
     seconds = (time.perf_counter() - start) / probe * len(rest)
     basis = f"timed on {probe} of {len(k):,} points"
-    est = EnumerationEstimate(steps, float(table.size), 0.0, seconds, basis, 0.0)
+    est = EnumerationEstimate(steps, float(table.size), 0.0, seconds, basis)
     tail = np.asarray(_estimated_call(est, what, table.clipped_margins, rest))
     return np.concatenate([head, tail])
 

@@ -40,6 +40,20 @@ namespace quadcap {
 
 constexpr std::int64_t kDefaultMaxRows = 4000000;
 
+// Where a table build's time went (wall seconds) and the work of each phase; the enumeration
+// guard (python/quadcap/recovery.py) calibrates its estimate of larger builds on these.
+struct FacetTableBuild {
+    double zonotope = 0.0;     // the generators (matrix exponential), before the enumeration
+    double enumeration = 0.0;  // planes visited and rows collected, on the build's threads
+    double bounds = 0.0;       // pruning step 1, per-rotor health bounds (one thread)
+    double candidates = 0.0;   // step 2: minima at the box's corners and samples, their dominance
+    double pairwise = 0.0;     // step 2: survivors against each other
+    std::int64_t nodes = 0;    // prefixes of generators the search extended
+    std::int64_t planes = 0;   // planes that closed at least one hyperplane
+    int sweeps = 0;            // sweeps of the bounds' propagation
+    std::int64_t survivors = -1;  // pieces left after the candidates' dominance (-1: not run)
+};
+
 class FacetTable {
 public:
     // Recovery-region table (docs/method.md §4.3): x' = A x + B (B_f diag(k) f - G) on N steps of
@@ -75,6 +89,7 @@ public:
     std::int64_t pieces() const { return pieces_; }
     Vector health_low() const { return Eigen::Map<const Vector>(low_.data(), rotors_); }
     Vector health_high() const { return Eigen::Map<const Vector>(high_.data(), rotors_); }
+    const FacetTableBuild& build_profile() const { return profile_; }
     // Row data as matrices (size() x m, size() x m, size()).
     Matrix weights() const;
     Matrix centre_weights() const;
@@ -130,6 +145,7 @@ private:
     std::vector<double> piece_data_;
     std::array<double, kMaxRotors> low_{};
     std::array<double, kMaxRotors> high_{};
+    FacetTableBuild profile_;
 };
 
 // The exact margin of a FacetTable along a path of health values, from a few rows per call.

@@ -22,6 +22,8 @@
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace quadcap {
@@ -167,6 +169,13 @@ inline int plane_leaves(const double* u, const double* v, const double* norms, c
     return kept;
 }
 
+// A visitor with a `nodes` member is told how many prefixes the search extended (its work, for
+// the enumeration guard's estimate); others compile without the count.
+template <class V, class = void>
+struct counts_nodes : std::false_type {};
+template <class V>
+struct counts_nodes<V, std::void_t<decltype(std::declval<V&>().nodes)>> : std::true_type {};
+
 // Calls visit(const FacetPlane&) for every plane (greedy prefix of n-2 columns of rank n-2) whose
 // subsets' first index (the prefix's first entry, or the leaf itself when n == 2) lies in
 // [first_begin, first_end), with the hyperplanes it closes. Needs n >= 2. `extras` (n x E) are
@@ -226,8 +235,9 @@ void for_each_facet_plane(const Matrix& generators, const Matrix& extras, int fi
     std::array<int, kMaxDim> next{};
     next[0] = first_begin;
     int d = 0;
+    std::int64_t nodes = 0;
     for (std::uint32_t tick = 1; d >= 0; ++tick) {
-        if ((tick & 1023) == 0 && cancel::requested()) return;  // about every millisecond
+        if ((tick & 1023) == 0 && cancel::requested()) break;  // about every millisecond
         // Leave room for the rest of the prefix and at least one leaf.
         const int last_start = m - (depth_total - d) - 1;
         const int limit = (d == 0) ? std::min(first_end, last_start + 1) : last_start + 1;
@@ -237,6 +247,7 @@ void for_each_facet_plane(const Matrix& generators, const Matrix& extras, int fi
         }
         const int j = next[d]++;
         if (in_span[d][j]) continue;  // in the span so far: every superset is rank deficient
+        ++nodes;
         const int k = n - d;  // rows at this depth
         const auto a = p[d].col(j);
         const double an = a.norm();
@@ -280,6 +291,7 @@ void for_each_facet_plane(const Matrix& generators, const Matrix& extras, int fi
             ++d;
         }
     }
+    if constexpr (counts_nodes<std::decay_t<Visit>>::value) visit.nodes += nodes;
 }
 
 // for_each_facet_plane on `threads` threads, one task per first index, one visitor per task.
