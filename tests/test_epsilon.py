@@ -430,7 +430,7 @@ def test_a_scheduler_without_workers_is_refused(paper_cfg):
     with distributed.LocalCluster(
         n_workers=0, processes=False, host="127.0.0.1", protocol="tcp://", dashboard_address=None
     ) as empty:
-        with pytest.raises(ConfigError, match=r"--scheduler: .* has no workers"):
+        with pytest.raises(ConfigError, match=r"^scheduler: .* has no workers"):
             cluster.connect(empty.scheduler_address, timeout=0.5)
         with pytest.raises(ConfigError, match=r"has no workers"):
             measure_epsilon(

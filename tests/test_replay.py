@@ -375,11 +375,11 @@ def test_bad_thrust_models(quad_step, thrust, message):
 def test_bad_windows(quad_step):
     data, _, ulg, _ = quad_step
     rc = parse_config(data)
-    with pytest.raises(ConfigError, match=r"--start: 30 s is not before --end \(25 s\)"):
+    with pytest.raises(ConfigError, match=r"^start: 30 s is not before `end` \(25 s\)"):
         replay.replay(ulg, rc, start=30.0, end=25.0)
-    with pytest.raises(ConfigError, match=r"--start: 1000 s is at or after the log's end \(the"):
+    with pytest.raises(ConfigError, match=r"^start: 1000 s is at or after the log's end \(the"):
         replay.replay(ulg, rc, start=1000.0, end=1001.0)
-    with pytest.raises(ConfigError, match=r"--end: 5 s is at or before the log's start"):
+    with pytest.raises(ConfigError, match=r"^end: 5 s is at or before the log's start"):
         replay.replay(ulg, rc, end=5.0)
     with pytest.raises(ConfigError, match=r"empty flight window \(from 25\.000 s to 25\.001 s"):
         replay.replay(ulg, rc, start=25.0, end=25.001)

@@ -804,15 +804,21 @@ def test_a_cyclic_or_huge_mapping_from_python_is_refused(paper_data):
 
 
 def test_size_messages_name_the_option_and_the_right_override():
+    from click.testing import CliRunner
     from quadcap import recovery
+    from quadcap.cli import main
     from quadcap.config import airframe_preset
     from quadcap.schema import ConfigError
 
-    with pytest.raises(ConfigError) as err:
+    args = ["rho-convergence", "hexa-pnpnpn", "--max-steps", "20", "--quiet"]
+    text = CliRunner().invoke(main, args).stderr
+    assert text.startswith("quadcap: error: --max-steps: 20 steps give a facet table of about")
+    assert "--allow-large" in text and "allow_large" not in text
+    with pytest.raises(ConfigError) as err:  # the library names its own parameters
         recovery.convergence(airframe_preset("hexa-pnpnpn"), (0.8,), 20)
     text = str(err.value)
-    assert text.startswith("--max-steps: 20 steps give a facet table of about")
-    assert "--allow-large" in text and "allow_large=True" not in text
+    assert text.startswith("max_steps: 20 steps give a facet table of about")
+    assert "pass `allow_large`" in text
     with pytest.raises(ConfigError) as err:
         recovery.recovery_table(airframe_preset("hexa-pnpnpn"), 0.8, 20, name="assessment.N")
     assert "allow" not in str(err.value)  # a config key has no override

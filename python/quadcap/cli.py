@@ -1,13 +1,16 @@
 """The `quadcap` command line: options -> one call of a run module -> print.
 
 Run modules are imported inside the commands so that `quadcap --help` starts without SciPy,
-h5py or matplotlib. Every usage or config error is one line on stderr with exit code 2.
+h5py or matplotlib. Every usage or config error is one line on stderr with exit code 2. The
+library names its parameters, never an option: `in_options` puts a message in the words of the
+running command.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import re
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -37,9 +40,32 @@ FAILURES = ("none", "single", "double")
 REPORT_HELP = "Also write the HTML report (quadcap report) beside the results, as <stem>.html."
 
 
+def in_options(text: str, command: click.Command) -> str:
+    """A library message (schema.ConfigError) in the words of `command`: the parameter it starts
+    with ("start: ...") and those it names in backticks ("pass `force`") become the command's
+    options ("--start: ...", "pass --force"). Config keys, values and other names stay."""
+    options = {p.name: "/".join(p.opts) for p in command.params if isinstance(p, click.Option)}
+    text = re.sub(r"`(\w+)`", lambda m: options.get(m[1], m[0]), text)
+    head, colon, rest = text.partition(": ")
+    return options[head] + colon + rest if colon and head in options else text
+
+
+class _Command(click.Command):
+    """A command whose ConfigErrors name its options (`in_options`)."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except ConfigError as exc:
+            raise ConfigError(in_options(str(exc), self)) from exc
+
+
 class _Cli(click.Group):
     """Turns every usage or config error into one line on stderr with exit code 2, an
     interruption (Ctrl-C, SIGTERM) into "interrupted" and exit code 130."""
+
+    command_class = _Command
+    group_class = type  # `quadcap config` is one too, its commands _Command
 
     def main(self, *args: Any, **kwargs: Any) -> Any:  # type: ignore[override]
         kwargs["standalone_mode"] = False
@@ -515,8 +541,9 @@ def replay(
                 click.echo(f"wrote {r['output']}")
         for path in (table, *pages):
             click.echo(f"wrote {path}")
-    for r in failed:
-        click.echo(f"quadcap: error: {r['error']}", err=True)
+    command = click.get_current_context().command
+    for r in failed:  # each log's error (a table row's text), in this command's words
+        click.echo(f"quadcap: error: {in_options(r['error'], command)}", err=True)
     if failed:
         raise SystemExit(1)
 
@@ -868,12 +895,12 @@ def epsilon(
     origin. Prints epsilon = successes / trials with a 95% Wilson interval and writes the
     per-trial HDF5 file. Same seed, same numbers, for any --workers, --chunk or --scheduler.
     """
-    if workers is not None and scheduler is not None:
-        raise ConfigError("--workers: local threads; with --scheduler the cluster's workers run")
     from quadcap import epsilon as eps
 
     cfg = read_config(config)
-    eps.check_options(trials, chunk=chunk, rho=rho, tolerance=tolerance)  # input before output
+    eps.check_options(  # input before output
+        trials, workers=workers, scheduler=scheduler, chunk=chunk, rho=rho, tolerance=tolerance
+    )
     name = controller or cfg.controller.type
     out = output_path(output, f"{cfg.name}-epsilon-{name}.h5", force)
 

@@ -1,9 +1,9 @@
 """Sweeps beyond one machine: the optional Dask path (`pip install 'quadcap[dask]'`).
 
-`quadcap epsilon --scheduler ADDRESS` sends trial chunks (quadcap.epsilon) and
-`quadcap fit-rho --scheduler ADDRESS` sends its sample chunks (`ClusterMargins`) to a
-dask.distributed cluster. Both compute functions of their inputs only (trial streams keyed by
-(seed, trial); exact margins of given k), so the cluster returns the local run's numbers.
+With a `scheduler` address, the epsilon Monte Carlo sends its trial chunks (quadcap.epsilon)
+and the rho fit its sample chunks (`ClusterMargins`) to a dask.distributed cluster. Both compute
+functions of their inputs only (trial streams keyed by (seed, trial); exact margins of given
+k), so the cluster returns the local run's numbers.
 """
 
 from __future__ import annotations
@@ -19,35 +19,41 @@ from quadcap.schema import ConfigError
 CONNECT_TIMEOUT = 3.0  # s, to reach a scheduler
 
 
+def check_local(workers: int | None, scheduler: str | None) -> None:
+    """`workers` (local threads or processes) is for a local run: on a cluster (`scheduler`)
+    the cluster's workers run."""
+    if workers is not None and scheduler is not None:
+        raise ConfigError("workers: is for a local run; with `scheduler` the cluster's workers run")
+
+
 def connect(address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
     """A dask.distributed Client for `address`, or ConfigError within about `timeout` s."""
     try:
         from distributed import Client
     except ImportError:
         raise ConfigError(
-            "--scheduler: needs Dask; install the optional extra: pip install 'quadcap[dask]'"
+            "scheduler: needs Dask; install the optional extra: pip install 'quadcap[dask]'"
         ) from None
     from distributed.comm.addressing import get_address_host_port
 
     try:  # a malformed address is refused before a Client exists (its clean-up would stall)
         get_address_host_port(address)
     except Exception as exc:
-        raise ConfigError(f"--scheduler: not a scheduler address {address!r} ({exc})") from None
+        raise ConfigError(f"scheduler: not a scheduler address {address!r} ({exc})") from None
     try:
         _handshake(address, timeout)
         client = Client(address, timeout=timeout, set_as_default=False)
     except Exception as exc:  # OSError, TimeoutError, ValueError for a malformed address
         text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ConfigError(
-            f"--scheduler: cannot reach a Dask scheduler at {address!r} within {timeout:g} s "
-            f"({text})"
+            f"scheduler: cannot reach a Dask scheduler at {address!r} within {timeout:g} s ({text})"
         ) from None
     try:  # a scheduler without workers would leave every task waiting
         client.wait_for_workers(1, timeout=timeout)
     except Exception:
         client.close()
         raise ConfigError(
-            f"--scheduler: the Dask scheduler at {address!r} has no workers (waited {timeout:g} s)"
+            f"scheduler: the Dask scheduler at {address!r} has no workers (waited {timeout:g} s)"
         ) from None
     return client
 

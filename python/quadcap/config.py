@@ -526,7 +526,7 @@ SIM = Table(
             "seed",
             "integer",
             None,
-            "noise seed (none: `--seed`, else a fresh one, printed)",
+            "noise seed (none: the run's seed argument, else a fresh one, printed)",
             minimum=0,
             below=SEED_LIMIT,
         ),
@@ -1302,7 +1302,7 @@ config, then a preset.
 PRESETS_INTRO = """## Airframe presets
 
 `airframe: {preset: NAME}` starts from one of these (`quadcap config show NAME` prints the whole
-airframe, `quadcap config show NAME --figure FIG.png` draws it). Rotors are numbered as listed:
+airframe and, given a figure file, draws it). Rotors are numbered as listed:
 the angle is the arm's direction from body x (forward) towards y (right), so the numbers run
 clockwise seen from above; spin +1 (reactive yaw torque positive in body FRD) is a rotor turning
 counter-clockwise (CCW) seen from above. The figures are top views, forward up.

@@ -9,9 +9,8 @@ seeing the true state) for the horizon T (default 0.8 s) and succeeds when
 epsilon = successes / S, with a Wilson score interval.
 
 rho is the recovery-region degree rho_T of the healthy airframe (docs/method.md §4.3) with
-the same T and
-N = 8 steps unless the config or `--rho` gives a number: the paper's ball of states that some
-admissible input brings back to the origin in T.
+the same T and N = 8 steps unless the config or the `rho` argument gives a number: the paper's
+ball of states that some admissible input brings back to the origin in T.
 
 Trial i's random numbers depend on (seed, i) only (C++ `TrialRandom`), so the trials can be cut
 into any chunks and run on any number of threads, locally or on a Dask cluster
@@ -37,7 +36,7 @@ import numpy as np
 
 from quadcap import _core, interrupt, recovery
 from quadcap.airframe import Airframe
-from quadcap.cluster import CONNECT_TIMEOUT, cluster_threads, connect
+from quadcap.cluster import CONNECT_TIMEOUT, check_local, cluster_threads, connect
 from quadcap.config import CONTROLLERS, MAX_RHO, Config, TrialSettings
 from quadcap.controller import lqr_gain, weights_or_default
 from quadcap.formats import epsilon as epsilon_format
@@ -183,8 +182,8 @@ def trial_problem(
         )
     settings = config.assessment.trials
     if rho is not None:
-        check_number(rho, "--rho", positive=True, maximum=MAX_RHO)
-        rho_value, rho_source = float(rho), "--rho"
+        check_number(rho, "rho", positive=True, maximum=MAX_RHO)
+        rho_value, rho_source = float(rho), "rho argument"
     else:
         rho_value, rho_source = healthy_rho(config.airframe, settings)
     if not rho_value > 0.0:
@@ -193,7 +192,7 @@ def trial_problem(
             "to sample"
         )
     fraction = settings.tolerance if tolerance is None else tolerance
-    fraction = check_number(fraction, "--tolerance", positive=True, below=1.0)
+    fraction = check_number(fraction, "tolerance", positive=True, below=1.0)
     af = config.airframe
     gain = np.zeros((4, 8))
     if controller == "lqr":
@@ -240,7 +239,7 @@ def _run_dask(
         return list(client.gather(futures))
     except Exception as exc:  # e.g. workers without quadcap: say so in one line
         raise ConfigError(
-            f"--scheduler: a chunk failed on the cluster ({type(exc).__name__}: {exc}); "
+            f"scheduler: a chunk failed on the cluster ({type(exc).__name__}: {exc}); "
             "the workers need the same quadcap installed"
         ) from None
 
@@ -284,26 +283,23 @@ def check_options(
 ) -> tuple[int, int | None, int | None]:
     """(trials, workers, chunk) checked, and the overrides' ranges: the command checks its input
     with this before its output file and any work."""
-    trials = int(check_number(trials, "--trials", integer=True, minimum=1, maximum=MAX_TRIALS))
+    trials = int(check_number(trials, "trials", integer=True, minimum=1, maximum=MAX_TRIALS))
     if trials * TRIAL_BYTES > memory_limit() / 2:
         raise ConfigError(
-            f"--trials: {trials:,} trials keep about {trials * TRIAL_BYTES / 1e9:.2g} GB of "
+            f"trials: {trials:,} trials keep about {trials * TRIAL_BYTES / 1e9:.2g} GB of "
             f"per-trial results, more than half the memory ({memory_limit() / 2e9:.2g} GB)"
         )
     if workers is not None:
         workers = int(
-            check_number(workers, "--workers", integer=True, minimum=1, maximum=MAX_WORKERS)
+            check_number(workers, "workers", integer=True, minimum=1, maximum=MAX_WORKERS)
         )
-        if scheduler is not None:
-            raise ConfigError(
-                "--workers: local threads; with a scheduler the cluster's workers run"
-            )
+    check_local(workers, scheduler)
     if chunk is not None:
-        chunk = int(check_number(chunk, "--chunk", integer=True, minimum=1))
+        chunk = int(check_number(chunk, "chunk", integer=True, minimum=1))
     if rho is not None:
-        check_number(rho, "--rho", positive=True, maximum=MAX_RHO)
+        check_number(rho, "rho", positive=True, maximum=MAX_RHO)
     if tolerance is not None:
-        check_number(tolerance, "--tolerance", positive=True, below=1.0)
+        check_number(tolerance, "tolerance", positive=True, below=1.0)
     return trials, workers, chunk
 
 
@@ -330,7 +326,7 @@ def measure_epsilon(
     )
     if seed is None:
         seed = draw_seed()
-    seed = int(check_number(seed, "--seed", integer=True, minimum=0, below=SEED_LIMIT))
+    seed = int(check_number(seed, "seed", integer=True, minimum=0, below=SEED_LIMIT))
     if not 0.0 < confidence < 1.0:
         raise ConfigError(f"confidence: expected a number in (0, 1), got {confidence}")
     problem, rho_source, settings = trial_problem(

@@ -288,28 +288,28 @@ def default_grid_levels(rotors: int) -> int:
     return max(2, min(MAX_GRID_LEVELS, int(math.floor(MAX_GRID_NODES ** (1.0 / rotors) + 1e-9))))
 
 
-def resolve_grid_levels(rotors: int, grid_levels: int | None, name: str = "grid_levels") -> int:
+def resolve_grid_levels(rotors: int, grid_levels: int | None) -> int:
     """The grid levels per rotor (the default when None), or ConfigError: at most
     100 MAX_GRID_NODES grid points, levels^rotors."""
     if grid_levels is None:
         return default_grid_levels(rotors)
-    levels = int(check_number(grid_levels, name, integer=True))
+    levels = int(check_number(grid_levels, "grid_levels", integer=True))
     most = max(2, int(math.floor((100 * MAX_GRID_NODES) ** (1 / rotors) + 1e-9)))
     if not 2 <= levels <= most:
         raise ConfigError(
-            f"{name}: expected 2 to {most} for {rotors} rotors (at most "
+            f"grid_levels: expected 2 to {most} for {rotors} rotors (at most "
             f"{100 * MAX_GRID_NODES:,} grid points), got {levels} ({levels}^{rotors} points)"
         )
     return levels
 
 
-def check_k_range(k_range: tuple[float, float], name: str = "k-range") -> tuple[float, float]:
+def check_k_range(k_range: tuple[float, float]) -> tuple[float, float]:
     lo, hi = (float(x) for x in k_range)
     for end, x in (("LO", lo), ("HI", hi)):
         if not (0.0 <= x <= 1.0):
-            raise ConfigError(f"{name}: {end} must be in [0, 1], got {x}")
+            raise ConfigError(f"k_range: {end} must be in [0, 1], got {x}")
     if not lo < hi:
-        raise ConfigError(f"{name}: expected LO < HI, got {lo} {hi}")
+        raise ConfigError(f"k_range: expected LO < HI, got {lo} {hi}")
     return lo, hi
 
 
@@ -320,12 +320,12 @@ def sample_health(
     return rng.uniform(lo, hi, size=(samples, rotors))
 
 
-def check_sampling(samples: int, folds: int, names: tuple[str, str] = ("samples", "folds")) -> int:
-    """The sample count (10 to MAX_SAMPLES) and the folds (2 to the samples) of a fit, checked
-    under the option `names`; the sample count."""
-    samples = int(check_number(samples, names[0], integer=True, minimum=10, maximum=MAX_SAMPLES))
+def check_sampling(samples: int, folds: int) -> int:
+    """The sample count (10 to MAX_SAMPLES) and the folds (2 to the samples) of a fit, checked;
+    the sample count."""
+    samples = int(check_number(samples, "samples", integer=True, minimum=10, maximum=MAX_SAMPLES))
     if not 2 <= folds <= samples:
-        raise ConfigError(f"{names[1]}: expected 2 to {samples}, got {folds}")
+        raise ConfigError(f"folds: expected 2 to {samples}, got {folds}")
     return samples
 
 
@@ -388,11 +388,11 @@ def check_options(
 ) -> tuple[float, int, tuple[float, float], int, int]:
     """(horizon, steps, k_range, samples, grid levels) checked: the command checks its input
     with this before its output files and any work."""
-    horizon = float(check_number(horizon, "--horizon", positive=True, maximum=MAX_HORIZON))
-    steps = int(check_number(steps, "--steps", integer=True, minimum=1, maximum=MAX_ZOH_STEPS))
-    k_range = check_k_range(k_range, "--k-range")
-    samples = check_sampling(samples, folds, ("--samples", "--folds"))
-    levels = resolve_grid_levels(airframe.rotor_count, grid_levels, "--grid-levels")
+    horizon = float(check_number(horizon, "horizon", positive=True, maximum=MAX_HORIZON))
+    steps = int(check_number(steps, "steps", integer=True, minimum=1, maximum=MAX_ZOH_STEPS))
+    k_range = check_k_range(k_range)
+    samples = check_sampling(samples, folds)
+    levels = resolve_grid_levels(airframe.rotor_count, grid_levels)
     return horizon, steps, k_range, samples, levels
 
 
@@ -419,7 +419,7 @@ def fit_airframe(
     )
     if measure == "recovery":
         table = recovery.recovery_table(
-            airframe, horizon, steps, allow_large=allow_large, name="--steps"
+            airframe, horizon, steps, allow_large=allow_large, name="steps"
         )
         what = f"rho_T (T = {horizon:g} s, N = {steps})"
     else:

@@ -210,7 +210,7 @@ def read_csv_folder(path: Path) -> RawLog:
         shown = " ".join(str(path / d) for d in inner[:3]) + (" ..." if len(inner) > 3 else "")
         raise ConfigError(
             f"{path}: a folder of {len(inner)} ulog2csv folders, not one log's; pass each "
-            f"folder (quadcap replay {shown} --config ...)"
+            f"folder as a log ({shown})"
         )
     if not files:
         raise ConfigError(
@@ -592,7 +592,7 @@ def check_clock(
         f"{log.path}: the clock would have {rows:,} rows of {dt * 1e3:.3g} ms (about "
         f"{need / 1e9:,.3g} GB; at most {MAX_CLOCK_ROWS:,} rows and half the memory, "
         f"{memory / 2e9:.3g} GB); the longest gap: {gaps[name][at]:,.4g} s in {name} at "
-        f"{times[name][at]:,.3f} s (use --start/--end)"
+        f"{times[name][at]:,.3f} s (use `start`/`end`)"
     )
 
 
@@ -618,12 +618,7 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     """States and thrust commands of a raw log on the clock of its body-rate topic, inside the
     flight window. `f_max` (N, airframe order) is the rotors' thrust at full throttle, for a
     thrust model that scales with it (thr_mdl_fac)."""
-    m = len(f_max)
-    if len(settings.motors) != m or sorted(settings.motors) != list(range(1, m + 1)):
-        raise ConfigError(
-            f"log.motors: expected each rotor 1..{m} of the airframe exactly once, "
-            f"got {list(settings.motors)}"
-        )
+    m = len(f_max)  # settings.motors drives each of these once (config.parse_log)
     rate_topic = _first_present(log, settings.rates, RATE_TOPICS, "body-rate")
     command_topic = _first_present(log, settings.commands, COMMAND_TOPICS, "motor command")
     t_att, angles = attitude(log)
@@ -642,9 +637,7 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
         raise ConfigError(f"{log.path}: topic {rate_topic} has fewer than 2 samples")
     dt = float(np.median(np.diff(t_rate)))
 
-    start, end = settings.start, settings.end
-    if start is not None and end is not None and start >= end:
-        raise ConfigError(f"--start: {start} s is not before --end ({end} s)")
+    start, end = settings.start, settings.end  # start before end (replay.check_window)
     sources = ["arguments" if v is not None else LAND for v in (start, end)]
     if start is None or end is None:
         w0, w1 = flight_window(log)
@@ -655,9 +648,9 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     log_last = min(t_att[-1], t_rate[-1], t_pos[-1], t_cmd[-1])
     span = f"the topics of {log.path} overlap from {log_first:.3f} s to {log_last:.3f} s"
     if settings.start is not None and settings.start >= log_last:
-        raise ConfigError(f"--start: {settings.start:g} s is at or after the log's end ({span})")
+        raise ConfigError(f"start: {settings.start:g} s is at or after the log's end ({span})")
     if settings.end is not None and settings.end <= log_first:
-        raise ConfigError(f"--end: {settings.end:g} s is at or before the log's start ({span})")
+        raise ConfigError(f"end: {settings.end:g} s is at or before the log's start ({span})")
     first = max(start, log_first)
     last = min(end, log_last)
     if not last - first >= dt:

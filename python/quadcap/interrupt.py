@@ -186,7 +186,7 @@ def call(
     pool) signals never arrive, and the call runs directly."""
     if threading.current_thread() is not threading.main_thread():
         return func(*args, **kw)
-    from quadcap import _core  # here: `quadcap --help` starts without the compiled core
+    from quadcap import _core  # here: the command line's help starts without the compiled core
 
     _core.reset_cancel()
     outcome: dict[str, Any] = {}

@@ -314,7 +314,7 @@ def plot_results(
     _check_dpi(dpi)
     if results_kind(results) == replay_format.KIND:
         if separate:
-            raise ConfigError("--separate: a replay file has one figure")
+            raise ConfigError("separate: a replay file has one figure")
         return [plot_replay(results, output, dpi)]
     run = _read_run(results)
     output = Path(output)

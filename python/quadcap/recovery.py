@@ -39,8 +39,8 @@ FacetTable = _core.FacetTable
 # those counts and times each phase of the build from its cost per unit of work measured there.
 # A direct rho_T of at most SMALL_SUBSETS subsets is not estimated (it takes well under a second).
 SMALL_SUBSETS = 4_000_000
-# Refused beyond these unless allow_large (CLI: --allow-large): a table larger than this fraction
-# of physical memory, or an enumeration estimated longer than TIME_LIMIT seconds.
+# Refused beyond these unless allow_large: a table larger than this fraction of physical memory,
+# or an enumeration estimated longer than TIME_LIMIT seconds.
 MEMORY_FRACTION = 0.5
 TIME_LIMIT = 300.0
 # Calibration builds these N (below the target) while their predicted cost, in _NOMINAL seconds,
@@ -347,10 +347,8 @@ def check_enumeration(
 
 
 def _override(name: str) -> str:
-    """How to lift the limit: an option, the API's argument, nothing for a config key."""
-    if name.startswith("--"):
-        return ", or pass --allow-large to run it anyway"
-    return ", or pass allow_large=True to run it anyway" if name == "N" else ""
+    """How to lift the limit: `allow_large` for an argument, nothing for a config key."""
+    return "" if "." in name else ", or pass `allow_large` to run it anyway"
 
 
 def duration_text(seconds: float) -> str:
@@ -492,15 +490,13 @@ def convergence(
     the subset count of each and the change relative to N = max_steps. The largest N's
     enumeration is estimated (check_enumeration) before anything is computed; progress(1) is
     called after each value."""
-    hs = [float(check_number(h, "--horizon", positive=True, maximum=MAX_HORIZON)) for h in horizons]
+    hs = [float(check_number(h, "horizons", positive=True, maximum=MAX_HORIZON)) for h in horizons]
     n_max = int(
-        check_number(max_steps, "--max-steps", integer=True, minimum=1, maximum=MAX_ZOH_STEPS)
+        check_number(max_steps, "max_steps", integer=True, minimum=1, maximum=MAX_ZOH_STEPS)
     )
     system = recovery_system(airframe)
     states = system[0].shape[0]
-    check_enumeration(
-        system, max(hs), n_max, allow_large, "--max-steps", every_n=True, runs=len(hs)
-    )
+    check_enumeration(system, max(hs), n_max, allow_large, "max_steps", every_n=True, runs=len(hs))
     rows = []
     for h in hs:
         for n in range(1, n_max + 1):

@@ -73,11 +73,12 @@ class ReplayRun:
 
 
 def check_window(start: float | None, end: float | None) -> None:
-    for name, value in (("--start", start), ("--end", end)):
+    """The flight window's bounds (s of the log clock), each >= 0, start before end."""
+    for name, value in (("start", start), ("end", end)):
         if value is not None:
             check_number(value, name, minimum=0.0)
     if start is not None and end is not None and start >= end:
-        raise ConfigError(f"--start: {start:g} s is not before --end ({end:g} s)")
+        raise ConfigError(f"start: {start:g} s is not before `end` ({end:g} s)")
 
 
 ROWS_AT_LEAST = 2  # an assessable stretch shorter than this is left unassessed
@@ -599,13 +600,13 @@ def output_paths(logs: list[Path], output: str | None, force: bool) -> tuple[lis
         twice = next(n for n in names if names.count(n) > 1)
         raise ConfigError(f"LOG: two logs named {twice!r} would write the same results file")
     if len(logs) == 1 and not (output and Path(output).is_dir()):
-        result = check_output(Path(output or f"{names[0]}.h5"), "-o/--output", force)
+        result = check_output(Path(output or f"{names[0]}.h5"), "output", force)
         table = check_output(result.with_name(f"{result.stem}-events.csv"), "events table", force)
         return [result], table
     folder = Path(output) if output else Path.cwd()
     if not folder.is_dir():
-        raise ConfigError(f"-o/--output: {folder} is not a folder (several logs)")
-    results = [check_output(folder / f"{n}.h5", "-o/--output", force) for n in names]
+        raise ConfigError(f"output: {folder} is not a folder (several logs)")
+    results = [check_output(folder / f"{n}.h5", "output", force) for n in names]
     return results, check_output(folder / EVENTS_TABLE, "events table", force)
 
 
@@ -624,8 +625,7 @@ def replay_logs(
     """`quadcap replay`: every log's results file and the events table of all of them; the
     rows of that table. A single local log's error is raised (nothing is written); with several,
     a bad log is a row with its error and does not stop the others. progress(1) per log."""
-    if workers is not None and scheduler is not None:
-        raise ConfigError("--workers: local processes; with --scheduler the cluster's workers run")
+    cluster.check_local(workers, scheduler)
     check_window(start, end)
     p = plan(config)
     if len(logs) > 1 or scheduler is not None:

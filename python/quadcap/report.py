@@ -65,7 +65,7 @@ def default_output(results: Sequence[str | Path]) -> Path:
 
 
 def beside(results: Sequence[Path], table: Path) -> Path:
-    """The report of `quadcap replay --report`: <stem>.html beside one results file; for
+    """The report written beside a replay's results: <stem>.html beside one results file; for
     several, the fleet page beside the events table (each log's page beside its file)."""
     return results[0].with_suffix(".html") if len(results) == 1 else table.with_name(FLEET_PAGE)
 
@@ -93,7 +93,7 @@ def page_paths(files: Sequence[Path], output: Path) -> list[Path]:
     pages = [output.with_name(f"{f.stem}.html") for f in files]
     for page, f in zip(pages, files, strict=True):
         if page == output:
-            raise ConfigError(f"-o/--output: {output} is also the page of {f}")
+            raise ConfigError(f"output: {output} is also the page of {f}")
         if pages.count(page) > 1:
             raise ConfigError(f"RESULTS: two results files named {f.stem!r} share one page")
     return pages
@@ -104,7 +104,7 @@ def check_outputs(files: Sequence[Path], output: Path, force: bool) -> list[Path
     pages = page_paths(files, output)
     extra = [output] if len(files) > 1 else []
     for path in (*pages, *extra):
-        hdf5.check_output(path, "-o/--output", force)
+        hdf5.check_output(path, "output", force)
     return pages
 
 

@@ -212,7 +212,7 @@ class Run:
         return self.plan.config
 
 
-def check_seed(seed: Any, option: str = "--seed") -> int:
+def check_seed(seed: Any, option: str = "seed") -> int:
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
         raise ConfigError(f"{option}: expected a whole number, got {seed!r}")
     if not 0 <= seed < SEED_LIMIT:

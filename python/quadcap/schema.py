@@ -72,7 +72,12 @@ _LOADER: Any = _Loader
 
 
 class ConfigError(ValueError):
-    """A config or argument value that quadcap cannot use; the message names it."""
+    """A config or argument value that quadcap cannot use; the message names it.
+
+    A message about a config key starts with the key's path ("sim.seed: ..."), one about an
+    argument of a library call with the parameter's name ("tolerance: ..."), and any other
+    parameter it mentions is in backticks ("pass `force` to replace it"). The library never
+    names a command-line option: the command line renders those names as its options."""
 
 
 def memory_limit() -> float:

@@ -7,7 +7,6 @@
 | replay        | `replay`        | `quadcap replay` (+ CSV)    |
 | epsilon       | `epsilon`       | `quadcap epsilon`           |
 | fit           | `fit`           | `quadcap fit-rho`           |
-| replay        | `replay`        | `quadcap replay`            |
 | CSV series    | `series_csv`    | `quadcap export`            |
-| PX4 ULog      | `ulog`          | `quadcap simulate --ulog`   |
+| PX4 ULog      | `ulog`          | `quadcap simulate` (+ ULog) |
 """

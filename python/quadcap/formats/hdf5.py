@@ -42,7 +42,7 @@ def h5py_string() -> Any:
     return _STRING
 
 
-# The outputs checked not to exist (no --force), by absolute path, and the option naming each:
+# The outputs checked not to exist (no `force`), by absolute path, and the name of each:
 # their commit must not replace a file that appeared since (another run writing the same name).
 _exclusive: dict[str, str] = {}
 NAME_MAX = 255  # bytes of a file name on Linux and macOS file systems
@@ -50,9 +50,10 @@ _TEMPORARY_EXTRA = len(".") + len(".XXXXXXXX.tmp")  # what the temporary adds to
 
 
 def check_output(path: str | Path, option: str, force: bool = False) -> Path:
-    """An output file that can be written: its folder exists and is writable, it is not a folder,
-    and it does not exist unless `force`. Called before any computation; without `force` the
-    commit (`atomic_path`, `together`) refuses a file of that name that appeared since."""
+    """An output file that can be written, or a ConfigError naming `option` (the parameter that
+    gave it): its folder exists and is writable, it is not a folder, and it does not exist unless
+    `force`. Called before any computation; without `force` the commit (`atomic_path`,
+    `together`) refuses a file of that name that appeared since."""
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if len(os.fsencode(path.name)) + _TEMPORARY_EXTRA > NAME_MAX:
@@ -65,7 +66,7 @@ def check_output(path: str | Path, option: str, force: bool = False) -> Path:
     if not folder.is_dir():
         raise ConfigError(f"{option}: folder {folder} does not exist")
     if path.exists() and not force:
-        raise ConfigError(f"{option}: {path} exists; pass --force to replace it")
+        raise ConfigError(f"{option}: {path} exists; pass `force` to replace it")
     try:  # access() is not enough: root passes it on read-only and virtual file systems
         fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     except OSError as exc:
@@ -81,7 +82,7 @@ def check_output(path: str | Path, option: str, force: bool = False) -> Path:
 
 def _commit(pairs: Sequence[tuple[Path, Path]]) -> None:
     """Moves each temporary to its name; the commit point of a command. A name checked without
-    --force (`check_output`) is taken with an exclusive hard link, which fails if a file of
+    `force` (`check_output`) is taken with an exclusive hard link, which fails if a file of
     that name appeared meanwhile: then the names already linked are removed again, and the
     ConfigError says so (the temporaries are removed by the caller). Signals are held until
     every name is in place (`interrupt.finishing`), and then end the command at once."""
@@ -98,13 +99,13 @@ def _commit(pairs: Sequence[tuple[Path, Path]]) -> None:
             except FileExistsError:
                 raise ConfigError(
                     f"{option}: {path} was created by another program while this run "
-                    "worked; it is kept and nothing was written (pass --force to replace it)"
+                    "worked; it is kept and nothing was written (pass `force` to replace it)"
                 ) from None
             except OSError:  # no hard links on this file system: check, then rename
                 if os.path.lexists(path):
                     raise ConfigError(
                         f"{option}: {path} was created by another program while this run "
-                        "worked; it is kept and nothing was written (pass --force to replace it)"
+                        "worked; it is kept and nothing was written (pass `force` to replace it)"
                     ) from None
                 os.replace(tmp, path)
                 continue

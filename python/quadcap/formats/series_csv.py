@@ -1,5 +1,5 @@
-"""`quadcap export RESULTS --csv DIR`: the time series of a simulation or replay file as CSV,
-for pandas and PlotJuggler.
+"""`quadcap export`: the time series of a simulation or replay file as CSV, for pandas and
+PlotJuggler.
 
 <stem>-series.csv   one row per time step: `time_s`, then each series present of SERIES, a
                     column per rotor (`estimate.k_1`, ...) or one (`assessment.P`), named by

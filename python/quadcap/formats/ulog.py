@@ -1,4 +1,4 @@
-"""Simulated flights as PX4 flight logs (ULog, `quadcap simulate --ulog`).
+"""Simulated flights as PX4 flight logs (ULog, the simulate command's flight log output).
 
 A simulated run (1 kHz truth) is sampled the way PX4 logs a flight and written as a ULog
 version 1 file, from the format's specification
@@ -415,7 +415,7 @@ def fault_messages(config: Any) -> list[tuple[float, str]]:
     return out
 
 
-def check_path(path: str | Path, option: str = "--ulog") -> None:
+def check_path(path: str | Path, option: str = "path") -> None:
     """ConfigError naming `option` unless `path` ends in .ulg."""
     if Path(path).suffix.lower() != SUFFIX:
         raise ConfigError(
