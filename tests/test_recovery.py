@@ -174,6 +174,66 @@ def test_estimate_is_exact_where_the_structure_is_known():
     assert built / 2 < est.rows < 2 * built
 
 
+def _guard_against_builds(preset: str, steps: int, repeats: int) -> tuple[float, float, float]:
+    """(estimated / built rows, estimated / built seconds, built seconds): estimate and build
+    interleaved up to `repeats` times on 2 threads (once a build took 1 s, that is enough), the
+    medians of their seconds compared."""
+    system = recovery_system(quadcap.airframe_preset(preset))
+    guesses, builds, rows = [], [], 0
+    for _ in range(repeats):
+        est = recovery.estimate_enumeration(system, 0.8, steps, threads=2)
+        guesses.append(est.seconds)
+        start = time.perf_counter()
+        rows = _core.FacetTable.recovery(*system, 0.8, steps, threads=2, max_rows=2**62).size
+        builds.append(time.perf_counter() - start)
+        if builds[-1] >= 1.0:
+            break
+    built = float(np.median(builds))
+    return est.rows / rows, float(np.median(guesses)) / built, built
+
+
+# Builds shorter than this are not held to the time ratio: a preemption on a loaded machine
+# doubles them. Rows are exact counts, held to it in every case.
+TIMEABLE_BUILD = 0.25
+FAST_GUARD = [("paper", n) for n in range(4, 9)] + [("hexa-pnpnpn", n) for n in range(4, 9)]
+FAST_GUARD += [("octo", 4), ("octo", 5)]
+SLOW_GUARD = [(p, n) for p in ("hexa-ppnnpn", "coaxial-y6") for n in range(4, 9)]
+SLOW_GUARD += [("octo", 6), ("octo", 7)]
+
+
+@pytest.mark.parametrize("preset, steps", FAST_GUARD)
+def test_estimated_rows_are_within_2x_of_the_built_table(preset, steps):
+    rows, _, _ = _guard_against_builds(preset, steps, repeats=1)
+    assert 0.5 <= rows <= 2.0, rows
+
+
+@pytest.mark.parametrize("preset, steps", [("hexa-pnpnpn", 8), ("octo", 4)])
+def test_estimated_time_is_within_2x_of_the_build(preset, steps):
+    # The packaged scenarios' N (hexa-scenario, octo-scenario).
+    rows, seconds, built = _guard_against_builds(preset, steps, repeats=3)
+    assert 0.5 <= rows <= 2.0, rows
+    if built >= TIMEABLE_BUILD:
+        assert 0.5 <= seconds <= 2.0, (seconds, built)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset, steps", FAST_GUARD + SLOW_GUARD)
+def test_estimated_rows_and_time_are_within_2x_of_the_build(preset, steps):
+    rows, seconds, built = _guard_against_builds(preset, steps, repeats=3)
+    assert 0.5 <= rows <= 2.0, rows
+    if built >= TIMEABLE_BUILD:
+        assert 0.5 <= seconds <= 2.0, (seconds, built)
+
+
+def test_the_estimate_is_cheap():
+    # The octocopter at N = 8 (the costliest calibration of the packaged airframes: up to N = 4).
+    system = recovery_system(quadcap.airframe_preset("octo"))
+    start = time.process_time()
+    est = recovery.estimate_enumeration(system, 0.8, 8, threads=2)
+    assert time.process_time() - start < 2.0  # CPU seconds of both threads: about 0.4 idle
+    assert est.basis == "extrapolated from N = 1, 2, 3, 4"
+
+
 def test_huge_enumeration_is_refused_before_work():
     af = quadcap.airframe_preset("hexa-pnpnpn")
     a, b, bf, lo, hi, g = recovery_system(af)
