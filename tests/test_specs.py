@@ -156,3 +156,37 @@ def test_each_concept_validates_once_for_every_spec(hexa_plan):
     settings.margin = None
     with pytest.raises(ValueError, match="margin: P from the exact margin needs a facet table"):
         settings.validate(6)
+
+
+def controller_fields(c) -> dict:
+    return {
+        "type": c.type,
+        "kp": np.asarray(c.gains.kp),
+        "kd": np.asarray(c.gains.kd),
+        "lqr_gain": np.asarray(c.lqr_gain),
+        "reference": (c.reference.h, c.reference.psi),
+    }
+
+
+@pytest.mark.parametrize("law", ["pd", "lqr"])
+def test_simulation_and_epsilon_share_the_controller(law):
+    """One ControllerSpec, built by specs.hover_controller: the simulation's and epsilon's are
+    the same, its law is pd_control or lqr_control, and each run validates it."""
+    p = plan(config("paper", 0.1, controller={"type": law}))
+    problem, _, _ = trial_problem(p.config, rho=1.0)
+    simulated, trials = scenario_spec(p), problem.spec()
+    assert_same(controller_fields(simulated.controller), controller_fields(trials.controller))
+    c = simulated.controller
+    body = simulated.actuation.body
+    x = np.array([0.1, -0.2, 0.3, 9.0, 0.01, 0.02, -0.03, 0.5])
+    expected = (
+        _core.lqr_control(body, c.lqr_gain, c.reference, x)
+        if law == "lqr"
+        else _core.pd_control(body, c.gains, c.reference, x)
+    )
+    assert np.array_equal(c.control(body, x), expected)
+    for spec in (simulated, trials):
+        spec.validate()
+        spec.controller.reference.h = float("nan")
+        with pytest.raises(ValueError, match=r"controller\.reference: must be finite"):
+            spec.validate()

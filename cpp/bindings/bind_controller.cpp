@@ -29,6 +29,14 @@ void bind_controller(py::module_& m) {
     py::enum_<ControllerType>(m, "ControllerType")
         .value("pd", ControllerType::pd)
         .value("lqr", ControllerType::lqr);
+    py::class_<ControllerSpec>(m, "ControllerSpec")
+        .def(py::init<>())
+        .def_readwrite("type", &ControllerSpec::type)
+        .def_readwrite("gains", &ControllerSpec::gains)
+        .def_readwrite("lqr_gain", &ControllerSpec::lqr_gain)
+        .def_readwrite("reference", &ControllerSpec::reference)
+        .def("control", &ControllerSpec::control, py::arg("body"), py::arg("x"))
+        .def("validate", &ControllerSpec::validate);
     m.def("pd_control", &pd_control, py::arg("body"), py::arg("gains"), py::arg("reference"),
           py::arg("x"));
     m.def("lqr_control", &lqr_control, py::arg("body"), py::arg("K"), py::arg("reference"),

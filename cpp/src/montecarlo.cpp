@@ -21,10 +21,8 @@ public:
         : spec_(spec),
           bf_(spec.actuation.B_f),
           allocator_(bf_, RotorVector(spec.actuation.f_min), RotorVector(spec.actuation.f_max)),
-          steps_(spec.steps()) {
-        x_ref_(2) = spec.reference.psi;
-        x_ref_(3) = spec.reference.h;
-    }
+          steps_(spec.steps()),
+          x_ref_(spec.controller.hover_state()) {}
 
     TrialOutcome run(const State& e0) const {
         const EpsilonSpec& s = spec_;
@@ -33,9 +31,7 @@ public:
         RotorVector f(bf_.cols());
         TrialOutcome out;
         for (int i = 0; i < steps_; ++i) {
-            const Control u_c =
-                hover_control(body, s.controller, s.gains, s.lqr_gain, s.reference, x);
-            allocator_.allocate(u_c, f);
+            allocator_.allocate(s.controller.control(body, x), f);
             const Control u = bf_ * f;
             x = rk4_step(body, x, u, s.dt);
             if (!x.allFinite() || std::abs(x(0)) > s.attitude_limit ||
@@ -54,7 +50,7 @@ private:
     Effectiveness bf_;
     Allocator allocator_;
     int steps_;
-    State x_ref_ = State::Zero();
+    State x_ref_;
 };
 
 }  // namespace
@@ -71,6 +67,7 @@ int EpsilonSpec::steps() const { return static_cast<int>(std::llround(horizon / 
 
 void EpsilonSpec::validate() const {
     actuation.validate();
+    controller.validate();
     if (!(dt > 0.0)) throw std::invalid_argument("dt: must be > 0");
     if (!(horizon > 0.0)) throw std::invalid_argument("horizon: must be > 0");
     if (!(horizon / dt < 2e9)) throw std::invalid_argument("horizon: more than 2e9 steps");

@@ -37,6 +37,7 @@ std::int64_t ScenarioSpec::steps() const { return std::llround(duration / dt); }
 
 void ScenarioSpec::validate() const {
     actuation.validate();
+    controller.validate();
     const auto m = actuation.B_f.cols();
     if (static_cast<Eigen::Index>(faults.size()) != m)
         throw std::invalid_argument("faults: expected one schedule per rotor");
@@ -80,8 +81,7 @@ ScenarioRun::ScenarioRun(ScenarioSpec spec, std::uint64_t seed, const Series* pr
         measurement_noise_ = *measurement_noise;
     }
     assessment_.reset(spec_.initial_state);
-    x_ref_(2) = spec_.reference.psi;
-    x_ref_(3) = spec_.reference.h;
+    x_ref_ = spec_.controller.hover_state();
     auto clock = Clock::now();
     assess(clock);
 }
@@ -144,10 +144,8 @@ ScenarioResult ScenarioRun::advance(std::int64_t steps) {
         if (profile_) clock = Clock::now();
         for (int j = 0; j < m; ++j) k_true(j) = spec_.faults[j].at(t);
         // The controller sees the estimate; the EKF is told the clipped command B_f f_c.
-        allocator_.allocate(hover_control(spec_.actuation.body, spec_.controller, spec_.gains,
-                                          spec_.lqr_gain, spec_.reference,
-                                          assessment_.estimate().head<8>()),
-                            f_c);
+        allocator_.allocate(
+            spec_.controller.control(spec_.actuation.body, assessment_.estimate().head<8>()), f_c);
         const Control u = bf_ * k_true.cwiseProduct(f_c);  // delivered: rotor i gives k_i f_c,i
         if (profile_) sums_.dynamics += elapsed_ns(clock);
         if (truth_ && k_true != k_cached_) {

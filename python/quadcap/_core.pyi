@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Actuation', 'AssessmentSettings', 'CertifiedMargin', 'ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FacetTableBuild', 'FitFamily', 'HealthSchedule', 'HoverReference', 'MAX_ROTORS', 'PdGains', 'ReplayResult', 'ReplaySpec', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioRun', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'binomial', 'box_qp', 'cancel', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'progress', 'recovery_degree', 'recovery_zonotope', 'reset_cancel', 'rk4_step', 'run_replay', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
+__all__: list[str] = ['Actuation', 'AssessmentSettings', 'CertifiedMargin', 'ControllerSpec', 'ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FacetTableBuild', 'FitFamily', 'HealthSchedule', 'HoverReference', 'MAX_ROTORS', 'PdGains', 'ReplayResult', 'ReplaySpec', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioRun', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'binomial', 'box_qp', 'cancel', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'progress', 'recovery_degree', 'recovery_zonotope', 'reset_cancel', 'rk4_step', 'run_replay', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
 class FacetTableBuild:
     """
     Where a table build's time went (wall seconds) and each phase's work.
@@ -262,6 +262,22 @@ class ControllerType:
     @property
     def value(self) -> int:
         ...
+class ControllerSpec:
+    gains: PdGains
+    reference: HoverReference
+    type: ControllerType
+    def __init__(self) -> None:
+        ...
+    def control(self, body: RigidBody, x: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 1]"]:
+        ...
+    def validate(self) -> None:
+        ...
+    @property
+    def lqr_gain(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 8]"]:
+        ...
+    @lqr_gain.setter
+    def lqr_gain(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 8]"]) -> None:
+        ...
 class Actuation:
     body: RigidBody
     def __init__(self) -> None:
@@ -451,9 +467,7 @@ class HealthSchedule:
 class ScenarioSpec:
     actuation: Actuation
     assessment: AssessmentSettings
-    controller: ControllerType
-    gains: PdGains
-    reference: HoverReference
+    controller: ControllerSpec
     def __init__(self) -> None:
         ...
     def validate(self) -> None:
@@ -493,12 +507,6 @@ class ScenarioSpec:
         ...
     @initial_state.setter
     def initial_state(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"]) -> None:
-        ...
-    @property
-    def lqr_gain(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 8]"]:
-        ...
-    @lqr_gain.setter
-    def lqr_gain(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 8]"]) -> None:
         ...
     @property
     def measurement_variance(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"]:
@@ -608,9 +616,7 @@ class ScenarioRun:
         ...
 class EpsilonSpec:
     actuation: Actuation
-    controller: ControllerType
-    gains: PdGains
-    reference: HoverReference
+    controller: ControllerSpec
     def __init__(self) -> None:
         ...
     def validate(self) -> None:
@@ -632,12 +638,6 @@ class EpsilonSpec:
         ...
     @horizon.setter
     def horizon(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
-        ...
-    @property
-    def lqr_gain(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[4, 8]"]:
-        ...
-    @lqr_gain.setter
-    def lqr_gain(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 8]"]) -> None:
         ...
     @property
     def radius(self) -> float:

@@ -41,7 +41,7 @@ from quadcap.config import CONTROLLERS, MAX_RHO, Config, TrialSettings
 from quadcap.controller import lqr_gain, weights_or_default
 from quadcap.formats import epsilon as epsilon_format
 from quadcap.schema import SEED_LIMIT, ConfigError, check_number, draw_seed, memory_limit
-from quadcap.specs import actuation
+from quadcap.specs import actuation, hover_controller
 
 DEFAULT_TRIALS = TrialSettings.trials
 DEFAULT_CONFIDENCE = 0.95
@@ -96,14 +96,9 @@ class TrialProblem:
     def spec(self) -> Any:
         spec = _core.EpsilonSpec()
         spec.actuation = actuation(self.airframe)
-        spec.controller = getattr(_core.ControllerType, self.controller)
-        gains = _core.PdGains()
-        gains.kp, gains.kd = self.pd_gains[:, 0], self.pd_gains[:, 1]
-        spec.gains = gains
-        spec.lqr_gain = self.lqr_gain
-        ref = _core.HoverReference()
-        ref.h, ref.psi = self.h_ref, self.psi_ref
-        spec.reference = ref
+        spec.controller = hover_controller(
+            self.controller, self.pd_gains, self.lqr_gain, self.h_ref, self.psi_ref
+        )
         spec.dt, spec.horizon = self.dt, self.horizon
         spec.radius, spec.tolerance = self.rho, self.tolerance
         spec.attitude_limit = self.attitude_limit

@@ -39,6 +39,7 @@ from quadcap.specs import (
     actuation,
     assessment_settings,
     exact_margin_table,
+    hover_controller,
 )
 
 # k_hat tracking is scored from this long after the fault onset (the filter's settling time).
@@ -171,16 +172,11 @@ def build_spec(p: Plan) -> Any:
     af, ctl, sim = c.airframe, c.controller, c.sim
     spec = _core.ScenarioSpec()
     spec.actuation = actuation(af)
-    gains = _core.PdGains()
-    gains.kp, gains.kd = ctl.gains[:, 0], ctl.gains[:, 1]
-    spec.gains = gains
-    spec.controller = getattr(_core.ControllerType, ctl.type)
+    gain = None
     if ctl.type == "lqr":
         w = weights_or_default(af, ctl.lqr)
-        spec.lqr_gain = lqr_gain(af, w.q, w.r)
-    ref = _core.HoverReference()
-    ref.h, ref.psi = ctl.h_ref, ctl.psi_ref
-    spec.reference = ref
+        gain = lqr_gain(af, w.q, w.r)
+    spec.controller = hover_controller(ctl.type, ctl.gains, gain, ctl.h_ref, ctl.psi_ref)
     spec.dt, spec.duration = sim.dt, sim.duration
     spec.initial_state = sim.initial_state
     spec.process_density = c.truth_noise.process_density

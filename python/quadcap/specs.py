@@ -1,5 +1,6 @@
 """The C++ specs from validated config dataclasses, one builder per concept: the airframe's
-actuation (`_core.Actuation`), the estimator's per-step tuning (`_core.EkfTuning`), rho_hat's
+actuation (`_core.Actuation`), the hover controller a simulation and epsilon's trials share
+(`_core.ControllerSpec`), the estimator's per-step tuning (`_core.EkfTuning`), rho_hat's
 surrogate (`_core.RhoFit`) and the assessment settings a simulation and a replay share
 (`_core.AssessmentSettings`). `Plan` carries what they need beyond the config, computed once.
 
@@ -72,6 +73,25 @@ def actuation(airframe: Airframe) -> Any:
     out = _core.Actuation()
     out.body = rigid_body(airframe)
     out.B_f, out.f_min, out.f_max = airframe.B_f, airframe.f_min, airframe.f_max
+    return out
+
+
+def hover_controller(
+    law: str, gains: np.ndarray, lqr_gain: np.ndarray | None, h_ref: float, psi_ref: float
+) -> Any:
+    """The hover controller as a scenario and epsilon's trials take it: `law` pd or lqr, the
+    PD gains (4 x 2, [kp, kd] per channel [T, L, M, N]), the LQR's K (4 x 8; None: zeros, for
+    the PD) and the hover reference (h m, psi rad)."""
+    out = _core.ControllerSpec()
+    out.type = getattr(_core.ControllerType, law)
+    pd = _core.PdGains()
+    pd.kp, pd.kd = gains[:, 0], gains[:, 1]
+    out.gains = pd
+    if lqr_gain is not None:
+        out.lqr_gain = lqr_gain
+    ref = _core.HoverReference()
+    ref.h, ref.psi = h_ref, psi_ref
+    out.reference = ref
     return out
 
 

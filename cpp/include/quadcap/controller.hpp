@@ -5,6 +5,7 @@
 
 #include "quadcap/dynamics.hpp"
 
+#include <cmath>
 #include <stdexcept>
 
 namespace quadcap {
@@ -58,12 +59,33 @@ inline Control lqr_control(const RigidBody& body, const LqrGain& k, const HoverR
 
 enum class ControllerType { pd, lqr };
 
-// The hover controller a scenario or a Monte-Carlo trial uses.
-inline Control hover_control(const RigidBody& body, ControllerType type, const PdGains& pd,
-                             const LqrGain& lqr, const HoverReference& ref, const State& x) {
-    return type == ControllerType::lqr ? lqr_control(body, lqr, ref, x)
-                                       : pd_control(body, pd, ref, x);
-}
+// The hover controller a run flies, a scenario's or epsilon's trials: the law, the gains of each
+// law and the hover reference. ScenarioSpec and EpsilonSpec hold one.
+struct ControllerSpec {
+    ControllerType type = ControllerType::pd;
+    PdGains gains;                       // the PD's (type pd)
+    LqrGain lqr_gain = LqrGain::Zero();  // the LQR's K (type lqr)
+    HoverReference reference;
+
+    Control control(const RigidBody& body, const State& x) const {
+        return type == ControllerType::lqr ? lqr_control(body, lqr_gain, reference, x)
+                                           : pd_control(body, gains, reference, x);
+    }
+    // The state the controller holds: level and at rest at (h, psi).
+    State hover_state() const {
+        State x = State::Zero();
+        x(2) = reference.psi;
+        x(3) = reference.h;
+        return x;
+    }
+    void validate() const {  // std::invalid_argument naming the field
+        if (!gains.kp.allFinite() || !gains.kd.allFinite())
+            throw std::invalid_argument("controller.gains: must be finite");
+        if (!lqr_gain.allFinite()) throw std::invalid_argument("controller.lqr_gain: must be finite");
+        if (!std::isfinite(reference.h) || !std::isfinite(reference.psi))
+            throw std::invalid_argument("controller.reference: must be finite");
+    }
+};
 
 // Rotor thrust commands f_c = clip(B_f^+ u_c, f_min, f_max): the least-norm allocation, clipped.
 class Allocator {

@@ -23,11 +23,8 @@ using TrialRandom = Deviates<SplitMix64>;
 State initial_error(std::uint64_t seed, std::uint64_t trial, double radius);
 
 struct EpsilonSpec {
-    Actuation actuation;  // the healthy airframe
-    ControllerType controller = ControllerType::pd;
-    PdGains gains;
-    LqrGain lqr_gain = LqrGain::Zero();
-    HoverReference reference;
+    Actuation actuation;        // the healthy airframe
+    ControllerSpec controller;  // it sees the true state
     double dt = 1e-3;       // s
     double horizon = 0.8;   // s, closed-loop time per trial
     double radius = 1.0;    // rho: initial errors have norm in [0, radius]

@@ -32,10 +32,7 @@ struct HealthSchedule {
 
 struct ScenarioSpec {
     Actuation actuation;
-    PdGains gains;
-    HoverReference reference;
-    ControllerType controller = ControllerType::pd;  // lqr: lqr_gain instead of gains
-    LqrGain lqr_gain = LqrGain::Zero();
+    ControllerSpec controller;  // it sees the estimate
     double dt = 1e-3;       // s
     double duration = 1.0;  // s
     State initial_state = State::Zero();
