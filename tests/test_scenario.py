@@ -16,6 +16,7 @@ from quadcap.cli import main
 from quadcap.config import Fault, load_config, parse_config
 from quadcap.scenario import plan, simulate, write_results
 from quadcap.schema import ConfigError, packaged_config
+from quadcap.variants import FAULT_SHAPES
 
 # ---------------------------------------------------------------- schema
 
@@ -127,33 +128,37 @@ def test_schedules_as_knots():
             assert c.at(t) == pytest.approx(float(k_of(f, t)), abs=1e-15)
 
 
-def test_each_fault_shape_becomes_knots(paper):
-    """Each shape of variants.FAULT_SHAPES against its k(t) written out by hand, through the
-    knots it hands the C++ HealthSchedule."""
-    s = paper(
-        faults=[
-            {"rotor": 1, "ramp": {"start": 1.0, "rate": 0.2, "floor": 0.5}},
-            {"rotor": 2, "points": [[0.5, 1.0], [1.5, 0.6], [1.5, 0.4], [2.5, 0.9]]},
-            {"rotor": 4, "step": {"at": 2.0, "to": 0.3}},
-        ]
-    )
-    ramp, points, step = s.faults
-    t = np.array([0.0, 0.5, 1.0, 1.49, 1.5, 2.0, 2.5, 3.5, 9.0])
-    cases = [
-        (ramp, np.clip(1.0 - 0.2 * (t - 1.0), 0.5, 1.0)),
-        (
-            points,  # the repeated time 1.5 is a jump from 0.6 to 0.4
-            np.where(
-                t < 1.5, np.interp(t, [0.5, 1.5], [1.0, 0.6]), np.interp(t, [1.5, 2.5], [0.4, 0.9])
-            ),
+# Each fault shape: (its schedule in a config, its k(t) by hand, its onset s).
+HAND_SCHEDULES = {
+    "step": ({"at": 2.0, "to": 0.3}, lambda t: np.where(t < 2.0, 1.0, 0.3), 2.0),
+    "ramp": (
+        {"start": 1.0, "rate": 0.2, "floor": 0.5},
+        lambda t: np.clip(1.0 - 0.2 * (t - 1.0), 0.5, 1.0),
+        1.0,
+    ),
+    "points": (  # the repeated time 1.5 is a jump from 0.6 to 0.4
+        [[0.5, 1.0], [1.5, 0.6], [1.5, 0.4], [2.5, 0.9]],
+        lambda t: np.where(
+            t < 1.5, np.interp(t, [0.5, 1.5], [1.0, 0.6]), np.interp(t, [1.5, 2.5], [0.4, 0.9])
         ),
-        (step, np.where(t < 2.0, 1.0, 0.3)),
-    ]
-    for fault, expected in cases:
-        np.testing.assert_allclose(k_of(fault, t), expected, atol=1e-15)
-        c = _core.HealthSchedule(list(fault.times), list(fault.health))
-        np.testing.assert_allclose([c.at(x) for x in t], expected, atol=1e-15)
-    assert s.onset == 0.5  # the points schedule starts falling at its first knot
+        0.5,
+    ),
+}
+
+
+@pytest.mark.parametrize("shape", sorted(HAND_SCHEDULES))
+def test_each_fault_shape_becomes_knots(paper, shape):
+    """Each shape of variants.FAULT_SHAPES against its k(t) written out by hand, through the
+    knots it hands the C++ HealthSchedule (a new shape needs its line in HAND_SCHEDULES)."""
+    assert set(HAND_SCHEDULES) == set(FAULT_SHAPES)
+    schedule, hand, onset = HAND_SCHEDULES[shape]
+    s = paper(faults=[{"rotor": 2, shape: schedule}])
+    (fault,) = s.faults
+    t = np.array([0.0, 0.5, 1.0, 1.49, 1.5, 1.99, 2.0, 2.5, 3.5, 9.0])
+    np.testing.assert_allclose(k_of(fault, t), hand(t), atol=1e-15)
+    c = _core.HealthSchedule(list(fault.times), list(fault.health))
+    np.testing.assert_allclose([c.at(x) for x in t], hand(t), atol=1e-15)
+    assert fault.onset == onset == s.onset
 
 
 # ---------------------------------------------------------------- tracking

@@ -388,6 +388,11 @@ def plan_for(config: Any, seed: int) -> LogPlan:
             seed=seed,
             motors=tuple(log.motors),
         )
+    if thrust.model != "thr_mdl_fac":  # the two encodings PX4 logs, each with its inverse here
+        raise ConfigError(
+            f"log.thrust.model: a simulated flight log is written for thr_mdl_fac or rotor_speed "
+            f"commands, got {thrust.model}"
+        )
     return LogPlan(
         commands="actuator_motors",
         fac=0.3 if p.get("fac") is None else p["fac"],
