@@ -1,5 +1,6 @@
 """The library speaks in its own parameter names: no command-line option appears in any module
-but cli.py, which maps the library's messages onto the options of the running command."""
+but cli.py, which maps the library's messages onto the options of the running command. Only
+the project's error type is a one-line message: a reader's own error is not a damaged file."""
 
 from __future__ import annotations
 
@@ -67,3 +68,18 @@ def test_the_library_names_its_parameters(tmp_path):
     (tmp_path / "x.h5").write_text("keep")
     with pytest.raises(ConfigError, match=r"^output: .*x\.h5 exists; pass `force` to replace"):
         check_output(tmp_path / "x.h5", "output")
+
+
+def test_only_a_damaged_file_is_a_damaged_file(tmp_path):
+    from quadcap.formats import hdf5
+
+    path = tmp_path / "r.h5"
+    with hdf5.create(path, "simulation", config_text="", seed=1):
+        pass
+    damaged = r"^RESULTS: .*r\.h5 is damaged or incomplete \(no time\)$"
+    with pytest.raises(ConfigError, match=damaged):
+        with hdf5.open_results(path, ("simulation",), "RESULTS") as f:
+            hdf5.require(f, "time")  # the reader checks the layout before it reads
+    with pytest.raises(KeyError):  # a reader's bug shows its traceback
+        with hdf5.open_results(path, ("simulation",), "RESULTS") as f:
+            f["time"]

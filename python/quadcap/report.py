@@ -23,7 +23,6 @@ Choices:
 from __future__ import annotations
 
 import html
-import json
 import math
 import os
 from collections.abc import Iterator, Sequence
@@ -745,7 +744,7 @@ def fleet_row(path: Path, page: str) -> dict[str, Any]:
     """One fleet row of a results file: its summary only (no arrays read)."""
     with hdf5.open_results(path, KINDS, "RESULTS") as f:
         kind = hdf5.text_attr(f, hdf5.KIND)
-        summary = json.loads(hdf5.text_attr(f, "summary", "{}"))
+        summary = hdf5.summary(f)
     row: dict[str, Any] = {"log": path.stem, "page": page, "kind": kind, "status": "ok"}
     if kind == replay_format.KIND:
         window = summary.get("window") or [math.nan, math.nan]

@@ -71,6 +71,7 @@ def write(
 def read_result(path: str | Path, option: str) -> dict[str, Any]:
     """epsilon, its interval, trials, seed and the settings of an epsilon file."""
     with hdf5.open_results(path, (KIND,), option) as f:
+        hdf5.require(f, "settings", attrs=(*RESULT_ATTRS, "seed"))
         out = {k: f.attrs[k] for k in ("epsilon", "ci_low", "ci_high", "trials", "seed")}
         out.update(dict(f["settings"].attrs))
     return {k: v.item() if isinstance(v, np.generic) else v for k, v in out.items()}
@@ -79,5 +80,6 @@ def read_result(path: str | Path, option: str) -> dict[str, Any]:
 def read(path: str | Path, option: str = "RESULTS") -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """The per-trial arrays (ARRAYS) and the summary of an epsilon file."""
     with hdf5.open_results(path, (KIND,), option) as f:
+        hdf5.require(f, *ARRAYS)
         arrays = {key: f[key][()] for key in ARRAYS}
-        return arrays, json.loads(hdf5.text_attr(f, "summary", "{}"))
+        return arrays, hdf5.summary(f)

@@ -78,6 +78,7 @@ class StoredFit:
 def read_fit(path: str | Path, family: str, option: str, rotors: int) -> StoredFit:
     """One family's fit from a fit-rho file, checked against the airframe's rotor count."""
     with hdf5.open_results(path, (KIND,), option) as f:
+        hdf5.require(f, SETTINGS)
         settings = _plain(f[SETTINGS].attrs)
         key = f"{FITS}/{family}/{COEFFICIENTS}"
         if key not in f:
@@ -85,6 +86,7 @@ def read_fit(path: str | Path, family: str, option: str, rotors: int) -> StoredF
         coefficients = np.asarray(f[key][()], dtype=float)
         grid = None
         if family == SURROGATE:
+            hdf5.require(f, f"{FITS}/{family}/{GRID}")
             grid = np.asarray(f[f"{FITS}/{family}/{GRID}"][()], dtype=float).ravel()
     if grid is not None:
         if coefficients.shape != (len(grid),) * rotors:
@@ -106,9 +108,11 @@ def read(
     """(samples: k, tau, margin, rho; fits by family: their attrs with `coefficients` and
     `grid`; settings) of a fit file."""
     with hdf5.open_results(path, (KIND,), option) as f:
+        hdf5.require(f, SAMPLES, FITS, SETTINGS)
         samples = {name: ds[()] for name, ds in f[SAMPLES].items()}
         fits = {}
         for name, group in f[FITS].items():
+            hdf5.require(group, COEFFICIENTS)
             fit = _plain(group.attrs)
             fit[COEFFICIENTS] = group[COEFFICIENTS][()]
             fit[GRID] = group[GRID][()].ravel() if GRID in group else None

@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import glob
 import io
+import json
 import os
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -357,10 +358,37 @@ def series(
     return ds
 
 
+class DamagedFile(Exception):
+    """A results file that does not hold its format's layout, found by a reader's checks before
+    it reads (`require`, `summary`, formats.simulation); `open_results` names the file."""
+
+
+def require(f: h5py.Group, *keys: str, attrs: Sequence[str] = ()) -> None:
+    """DamagedFile unless `f` holds each of `keys` (datasets or groups) and `attrs`."""
+    for key in keys:
+        if key not in f:
+            raise DamagedFile(f"no {key}")
+    for name in attrs:
+        if name not in f.attrs:
+            raise DamagedFile(f"no attribute {name}")
+
+
+def summary(f: h5py.File) -> dict[str, Any]:
+    """The `summary` attribute: a JSON object (empty when there is none), else DamagedFile."""
+    try:
+        value = json.loads(text_attr(f, "summary", "{}"))
+    except ValueError:
+        raise DamagedFile("the summary attribute is not JSON") from None
+    if not isinstance(value, dict):
+        raise DamagedFile("the summary attribute is not a JSON object")
+    return value
+
+
 @contextlib.contextmanager
 def open_results(path: str | Path, kinds: Sequence[str], option: str) -> Iterator[h5py.File]:
-    """Opens a results file of one of `kinds` for reading; any problem is one ConfigError naming
-    the file (not HDF5, truncated, another kind, a missing dataset)."""
+    """Opens a results file of one of `kinds` for reading. A file that is not one (not HDF5,
+    another kind), does not hold its layout (DamagedFile) or cannot be read (HDF5's OSError) is
+    one ConfigError naming the file; any other error of the reader is a bug and propagates."""
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{option}: {path}: is a directory, expected a results file")
@@ -378,9 +406,7 @@ def open_results(path: str | Path, kinds: Sequence[str], option: str) -> Iterato
             )
         try:
             yield f
-        except ConfigError:  # the reader's own one-line message
-            raise
-        except (KeyError, OSError, ValueError) as exc:
+        except (DamagedFile, OSError) as exc:
             raise ConfigError(
                 f"{option}: {path} is damaged or incomplete ({_first(exc)})"
             ) from None

@@ -269,9 +269,9 @@ LAYOUTS: dict[str, tuple[tuple[str, ...], dict[str, Check]]] = {
 def _series(f: Any, required: tuple[str, ...]) -> tuple[dict[str, Any], dict[str, str]]:
     """The time series of a file by key, with their units, checked against the layout before
     anything is read: `required` present, each a numeric dataset with a row per `time` and the
-    columns of its name (`layout`). ValueError (a damaged file) otherwise."""
+    columns of its name (`layout`). DamagedFile otherwise."""
     if not isinstance(f.get(hdf5.TIME, getlink=False), h5py.Dataset) or f[hdf5.TIME].ndim != 1:
-        raise ValueError(f"{hdf5.TIME} is not a 1-D dataset")
+        raise hdf5.DamagedFile(f"{hdf5.TIME} is not a 1-D dataset")
     n = f[hdf5.TIME].shape[0]
     rotors = f["rotor"].shape[0] if isinstance(f.get("rotor"), h5py.Dataset) else None
     datasets, units = {}, {}
@@ -279,13 +279,13 @@ def _series(f: Any, required: tuple[str, ...]) -> tuple[dict[str, Any], dict[str
         if group not in f:
             continue
         if not isinstance(f[group], h5py.Group):
-            raise ValueError(f"{group} is a dataset, expected a group")
+            raise hdf5.DamagedFile(f"{group} is a dataset, expected a group")
         for name, ds in f[group].items():
             key = f"{group}/{name}"
             if name in COLUMN_UNITS and isinstance(ds, h5py.Dataset) and ds.ndim == 1:
                 continue  # a coordinate of the series beside it (hdf5.column_units)
             if not isinstance(ds, h5py.Dataset):
-                raise ValueError(f"{key} is a group, expected a dataset")
+                raise hdf5.DamagedFile(f"{key} is a group, expected a dataset")
             columns, scale = layout(name, rotors or 0)
             known = scale is not None and (scale != "rotor" or rotors is not None)
             if (
@@ -295,25 +295,20 @@ def _series(f: Any, required: tuple[str, ...]) -> tuple[dict[str, Any], dict[str
                 or (known and ds.shape[1:] != columns)
             ):
                 want = f"({n}, {', '.join(map(str, columns))})" if known else f"{n} rows"
-                raise ValueError(
+                raise hdf5.DamagedFile(
                     f"{key} has shape {ds.shape} of {ds.dtype}, expected {want} of numbers"
                 )
             datasets[key] = ds
             units[key] = hdf5.text_attr(ds, "units")
     missing = [key for key in required if key not in datasets]
     if missing:
-        raise ValueError(f"no dataset {missing[0]}")
+        raise hdf5.DamagedFile(f"no dataset {missing[0]}")
     return datasets, units
 
 
 def _summary(f: Any, types: dict[str, Check]) -> dict[str, Any]:
     """The `summary` attribute: a JSON object whose keys have the types the readers use."""
-    try:
-        summary = json.loads(hdf5.text_attr(f, "summary", "{}"))
-    except ValueError:
-        raise ValueError("the summary attribute is not JSON") from None
-    if not isinstance(summary, dict):
-        raise ValueError("the summary attribute is not a JSON object")
+    summary = hdf5.summary(f)
     for key, allowed in types.items():
         value = summary.get(key)
         if key not in summary:
@@ -323,7 +318,7 @@ def _summary(f: Any, types: dict[str, Check]) -> dict[str, Any]:
         else:
             ok = isinstance(value, allowed) and (bool in allowed or not isinstance(value, bool))
         if not ok:
-            raise ValueError(f"summary {key} is {describe(value)}")
+            raise hdf5.DamagedFile(f"summary {key} is {describe(value)}")
     return summary
 
 
