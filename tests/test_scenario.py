@@ -39,7 +39,7 @@ from quadcap.variants import FAULT_SHAPES
         ([{"rotor": 1, "points": [[2, 1, 3]]}], r"points\[0\]: expected a pair"),
         (
             [{"rotor": 1, "step": {"at": 1, "to": 0.5}, "ramp": {"start": 1, "rate": 0.1}}],
-            r"faults\[0\]: expected exactly one schedule of step, ramp, points, got step, ramp",
+            r"faults\[0\]: expected exactly one schedule of step, ramp, .*, got step, ramp$",
         ),
         ([{"rotor": 1}], r"faults\[0\]: expected exactly one schedule .* got none"),
         ([{"rotor": 1, "stepp": {"at": 1}}], r"faults\[0\]\.stepp: unknown key"),
