@@ -53,7 +53,15 @@ _CALIBRATION_WALL = 2.0
 # with the build's threads to itself. Only the calibration's budget and the phases no
 # calibration build timed use them; the estimate scales them by the speed measured there.
 _NOMINAL = {"enumeration": 8e-9, "pieces": 1.5e-9, "candidates": 0.5e-9, "pairwise": 0.5e-9}
-_TIMEABLE = 0.01  # a phase timed shorter than this (one preemption may double it) is not used
+_SIMILAR = {
+    "enumeration": ("pieces", "candidates", "pairwise"),
+    "pieces": ("candidates", "pairwise", "enumeration"),
+    "candidates": ("pairwise", "pieces", "enumeration"),
+    "pairwise": ("candidates", "pieces", "enumeration"),
+}
+# A phase is timed only where it took this long and its nominal time is as long: one
+# preemption may make a phase of a few ms several times as long.
+_TIMEABLE = 0.01
 # A collected row costs about as much as this many extended prefixes (its weights over all
 # generators, and its memory): measured on the hexacopters (prefixes dominate) and the
 # octocopter (rows dominate at N >= 5).
@@ -64,9 +72,9 @@ _DOMINANCE_MAX_PIECES = 200_000
 _PAIRWISE_MAX_SURVIVORS = 20_000
 
 
-# A build estimated longer than this is stated before it starts (`announce`). The estimate
-# is often a few times off (the hexacopters at N = 8: about 15 s estimated, 0.6-1.4 s taken),
-# so only builds that are surely long are announced.
+# A build estimated longer than this is stated before it starts (`announce`). The estimate is
+# within 2x of the builds at N = 4..8 of the packaged airframes (benchmarks/bench_guard.py), but
+# the machine's load can change between the calibration and the build.
 NOTICE_SECONDS = 30.0
 # announce's callback: (estimate, what is built) -> tick or None; tick(False) is called about
 # every 50 ms while the enumeration runs, tick(True) once when it has ended.
@@ -271,18 +279,23 @@ def _calibrate(
 def _unit_costs(builds: list[_Build], rotors: int) -> dict[str, float]:
     """Seconds per unit of work of each phase: the median over the last three calibration builds
     in which it took long enough to time (one preemption can double a build's time); a phase no
-    build timed gets its nominal cost scaled by the speed measured on the enumeration."""
+    build timed gets its nominal cost scaled by the speed measured on the most similar phase
+    that was timed (the two dominance steps for each other)."""
     measured: dict[str, float] = {}
     for phase in _NOMINAL:
         costs = []
         for b in builds:
             units = _work(b.steps, rotors, b.rows, b.nodes, b.sweeps, b.survivors)[phase]
-            if b.seconds[phase] >= _TIMEABLE and units > 0:
+            if min(b.seconds[phase], units * _NOMINAL[phase]) >= _TIMEABLE:
                 costs.append(b.seconds[phase] / units)
         if costs:
             measured[phase] = float(np.median(costs[-3:]))
-    speed = measured["enumeration"] / _NOMINAL["enumeration"] if "enumeration" in measured else 1.0
-    return {phase: measured.get(phase, speed * cost) for phase, cost in _NOMINAL.items()}
+    out: dict[str, float] = {}
+    for phase, cost in _NOMINAL.items():
+        similar = [p for p in _SIMILAR[phase] if p in measured]
+        speed = measured[similar[0]] / _NOMINAL[similar[0]] if similar else 1.0
+        out[phase] = measured.get(phase, speed * cost)
+    return out
 
 
 def estimate_enumeration(
