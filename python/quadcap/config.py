@@ -1370,9 +1370,9 @@ project's 2-core machine, shared (load 1.8-3.5), T = 0.8 s; the memory is about 
 (octo at N = 7: 4.35e6 rows, 20.5 s.) Before a build the run estimates it from tables at a few
 smaller N and states the estimate on stderr when it is longer than 30 s (with a bar against
 the estimated time on a terminal); an estimate beyond half the memory or 5 min is refused,
-naming the key. The estimate is often a few times off: about 15 s for the hexacopters at
-N = 8 (0.6-1.4 s taken), 42 s for the octocopter at N = 8. `quadcap rho-convergence CONFIG`
-shows how rho_T changes with N.
+naming the key. At N = 4..8 the estimate is within 2x of the presets' builds (rows and time;
+benchmarks/bench_guard.py): about 1 s for the hexacopters at N = 8, 20-65 s for the octocopter
+at N = 8. `quadcap rho-convergence CONFIG` shows how rho_T changes with N.
 """
 
 
