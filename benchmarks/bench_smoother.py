@@ -1,8 +1,9 @@
 """Cost of the fixed-interval smoother of `quadcap replay` on a 4-minute synthetic PX4 log
 (body rates at 250 Hz, 60,000 clock steps): the C++ replay with and without the backward
-pass, the backward pass against its NumPy port (tests/reference_replay.py: `rts`), target
->= 100x, and `quadcap replay` end to end (read, align, the diagnosis with its three passes,
-write), target <= 1 s, as a ratio to one causal pass read to write.
+pass; the smoothing stage (backward pass and the assessment at the smoothed estimate) against
+its NumPy port (tests/reference_replay.py), target >= 100x; and `quadcap replay` end to end
+(read, align, the diagnosis with its three passes, write), target <= 1 s, as a ratio to one
+causal pass read to write.
 
     python benchmarks/bench_smoother.py [--minutes 4] [--repeats 3] [--baseline-steps 1500]
 
@@ -58,7 +59,9 @@ def main() -> None:
 
     steps = len(flight.time)
     n = min(args.baseline_steps, steps)
+    t0 = time.perf_counter()
     ref_run = replay_reference(p, flight.x[:n], flight.f[:n], flight.dt)
+    ref_seconds = time.perf_counter() - t0
     ref = Reference(config.airframe, p)
     q, r_d = specs.per_step_tuning(config, flight.dt)
     ref.qd = np.concatenate([np.zeros(4), q, r_d])
@@ -67,7 +70,13 @@ def main() -> None:
     t0 = time.perf_counter()
     rts(ref, xs, ref_run["cov"], u_c, flight.dt)
     numpy_step = (time.perf_counter() - t0) / n
-    backward_step = (smoothed[0] - causal[0]) / steps  # backward pass and smoothed assessment
+    # The NumPy port of the whole smoothing stage: its run with smoothing less its run without
+    # (the backward pass, then k_hat, k_std and P at the smoothed estimate; no exact margin,
+    # which the C++ stage also evaluates)
+    t0 = time.perf_counter()
+    replay_reference(p, flight.x[:n], flight.f[:n], flight.dt, smooth=True)
+    numpy_stage = (time.perf_counter() - t0) / n - ref_seconds / n
+    stage_step = (smoothed[0] - causal[0]) / steps  # backward pass and smoothed assessment
 
     print(f"log: {args.minutes:g} min, {steps} clock steps at {1 / flight.dt:.0f} Hz")
     print(
@@ -75,9 +84,13 @@ def main() -> None:
         f"({smoothed[0] / causal[0]:.2f}x the causal run)"
     )
     print(
-        f"smoother: C++ {backward_step * 1e6:.2f} us/step (backward pass and the smoothed "
-        f"assessment), NumPy port of the backward pass {numpy_step * 1e6:.0f} us/step "
-        f"({n} steps): {numpy_step / backward_step:.0f}x (target >= 100x)"
+        f"smoothing stage (backward pass and the assessment at the smoothed estimate): C++ "
+        f"{stage_step * 1e6:.2f} us/step, its NumPy port {numpy_stage * 1e6:.0f} us/step "
+        f"({n} steps): {numpy_stage / stage_step:.0f}x (target >= 100x)"
+    )
+    print(
+        f"backward pass alone in NumPy {numpy_step * 1e6:.0f} us/step: "
+        f">= {numpy_step / stage_step:.0f}x the C++ stage, which holds it"
     )
     print(
         f"one C++ pass, read to write: {e2e_smooth:.3f} s with smoothing, {e2e_causal:.3f} s "

@@ -82,7 +82,10 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     out.rho_exact.resize(n);
     out.innovation.resize(n, 8);
     out.innovation_variance.resize(n, 8);
-    std::vector<FilterRecord> records(spec.smooth ? static_cast<std::size_t>(n) : 0);
+    // Filled as the filter goes (reserved, not value-initialised: zeroing 1.3 kB a step cost
+    // a fifth of the smoothing).
+    std::vector<FilterRecord> records;
+    if (spec.smooth) records.reserve(static_cast<std::size_t>(n));
 
     const Effectiveness bf = spec.actuation.B_f;
     FaultAssessment assessment(spec.actuation, spec.assessment, spec.dt);
@@ -114,13 +117,9 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
         if (i + 1 == n) break;
         f_c = thrust.row(i).transpose();
         const Eigen::Matrix4d q_d = walk.rows() ? rotor_walk(walk.row(i).transpose()) : tuned;
-        if (spec.smooth) {
-            FilterRecord& r = records[static_cast<std::size_t>(i)];
-            r.estimate = assessment.estimate();
-            r.covariance = assessment.filter_model().covariance();
-            r.command = bf * f_c;
-            r.fault_walk = q_d;
-        }
+        if (spec.smooth)
+            records.push_back({assessment.estimate(), assessment.filter_model().covariance(),
+                               bf * f_c, q_d});
         if (!assessment.filter(f_c, measured.row(i + 1).transpose(), q_d)) {
             out.failure_time = static_cast<double>(i + 1) * spec.dt;
             rows = i + 1;
@@ -135,11 +134,9 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
                                    .transpose();
         assess(i + 1);
     }
-    if (spec.smooth && rows == n) {  // the last row's record (its command is not used)
-        FilterRecord& r = records[static_cast<std::size_t>(n - 1)];
-        r.estimate = assessment.estimate();
-        r.covariance = assessment.filter_model().covariance();
-    }
+    if (spec.smooth && rows == n)  // the last row's record (its command and walk are not used)
+        records.push_back({assessment.estimate(), assessment.filter_model().covariance(),
+                           Control::Zero(), Eigen::Matrix4d::Zero()});
     if (rows < n) {
         out.x_hat.conservativeResize(rows, Eigen::NoChange);
         out.d_hat.conservativeResize(rows, Eigen::NoChange);
@@ -150,7 +147,6 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
         out.rho_exact.conservativeResize(rows);
         out.innovation.conservativeResize(rows, Eigen::NoChange);
         out.innovation_variance.conservativeResize(rows, Eigen::NoChange);
-        records.resize(spec.smooth ? static_cast<std::size_t>(rows) : 0);
     }
 
     const Eigen::Index smoothed_rows = spec.smooth ? rows : 0;
@@ -163,25 +159,26 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     out.rho_exact_smooth.resize(smoothed_rows);
     if (!spec.smooth) return out;
 
-    smooth(assessment.filter_model(), records);
+    const std::vector<SmoothedStep> smoothed_steps = smooth(assessment.filter_model(), records);
+    records = {};  // their memory, before the smoothed series are filled
     // The assessment at the smoothed estimate: a second FaultAssessment for its own k series
     // (the fit's warm start and tie-break follow the smoothed d) and margin evaluator.
     FaultAssessment smoothed(spec.actuation, spec.assessment, spec.dt);
-    smoothed.reset(records[0].estimate.head<8>());
+    smoothed.reset(smoothed_steps[0].estimate.head<8>());
     for (Eigen::Index j = 0; j < rows; ++j) {
         if ((j & 1023) == 1023) cancel::check();
-        const FilterRecord& r = records[static_cast<std::size_t>(j)];
+        const SmoothedStep& r = smoothed_steps[static_cast<std::size_t>(j)];
         f_c = thrust.row(j == 0 ? 0 : j - 1).transpose();
         const Control d = r.estimate.tail<4>();
         const State x = r.estimate.head<8>();
-        smoothed.estimate_health(d, r.covariance.bottomRightCorner<4, 4>(), f_c);
+        smoothed.estimate_health(d, r.fault_covariance, f_c);
         smoothed.assess_margin();
         smoothed.assess_capability(reference_at(reference, j, x), x);
         out.x_smooth.row(j) = x.transpose();
         out.d_smooth.row(j) = d.transpose();
         out.k_smooth.row(j) = smoothed.rotor_health().transpose();
         out.k_std_smooth.row(j) = smoothed.health_estimator()
-                                      .standard_deviation(r.covariance.bottomRightCorner<4, 4>(), f_c)
+                                      .standard_deviation(r.fault_covariance, f_c)
                                       .transpose();
         out.capability_smooth(j) = smoothed.capability();
         out.rho_fit_smooth(j) = smoothed.rho_fit();

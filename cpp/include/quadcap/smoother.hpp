@@ -1,7 +1,7 @@
 // Fixed-interval Rauch-Tung-Striebel smoothing of the fault EKF (docs/method.md §5.1) over a
 // recorded run: a backward pass over the filter's own linearisations. The forward pass keeps
 // one FilterRecord per step (the posterior and the command held over the next step, about
-// 1.3 kB); the backward pass recomputes each step's prior, and F P with it, from them with the
+// 1.4 kB); the backward pass recomputes each step's prior, and F P with it, from them with the
 // same FaultEkf, so nothing but the record is stored.
 #pragma once
 
@@ -18,14 +18,22 @@ struct FilterRecord {
     Eigen::Matrix4d fault_walk = Eigen::Matrix4d::Zero();  // q_d from t_i to t_i+1 (predict)
 };
 
-// Replaces each record's posterior by the smoothed estimate X_i|N and covariance P_i|N, from
-// the last record back to the first (the last is its own smoothed estimate; its command is not
-// used). With x_p, P_p the prior of step i+1 from record i and F its transition Jacobian:
-//   C = P_i|i F^T P_p^-1              (a Cholesky solve, P_p symmetric positive definite)
+// What the assessment at the smoothed estimate takes of each step: X_i|N and the d block of
+// P_i|N.
+struct SmoothedStep {
+    Augmented estimate;
+    Eigen::Matrix4d fault_covariance;
+};
+
+// The smoothed estimates X_i|N and covariances P_i|N of every record, from the last record back
+// to the first (the last is its own smoothed estimate; its command is not used). With x_p, P_p
+// the prior of step i+1 from record i and F its transition Jacobian:
+//   C = P_i|i F^T P_p^-1              (a Cholesky factor of P_p, symmetric positive definite)
 //   X_i|N = X_i|i + C (X_i+1|N - x_p)
 //   P_i|N = P_i|i + C (P_i+1|N - P_p) C^T, symmetrised.
+// P_i+1|N is carried from one step to the next, and of P_i|N only the d block is kept.
 // `model` is the filter that produced the records (its dt, body and noise); checks for
 // cancellation every 1024 steps.
-void smooth(const FaultEkf& model, std::vector<FilterRecord>& records);
+std::vector<SmoothedStep> smooth(const FaultEkf& model, const std::vector<FilterRecord>& records);
 
 }  // namespace quadcap
