@@ -157,7 +157,7 @@ def build_notices(quiet: bool) -> Iterator[None]:
             size = f", {est.bytes / 1e9:.2g} GB" if est.bytes else ""
             click.echo(
                 f"quadcap: {what} with N = {est.steps}: about {duration_text(est.seconds)} "
-                f"({est.rows:.3g} table rows{size}; {est.basis}, often a few times off); a "
+                f"({est.rows:.3g} table rows{size}; {est.basis}, within about 2x); a "
                 "smaller N is faster (docs/config.md: What N costs)",
                 err=True,
             )
