@@ -19,9 +19,8 @@ from pathlib import Path
 import numpy as np
 from long_log import arguments, long_log  # first: puts tests/ on the path
 from quadcap import _core, flightlog, replay, specs
-from quadcap.formats import replay as fmt
 from reference_loop import Reference
-from reference_replay import replay_reference, rts
+from reference_replay import replay_reference, rts, write_result
 from timing import best_of, recorded
 
 
@@ -45,7 +44,7 @@ def main() -> None:
             f = flightlog.align(flightlog.read_raw(ulg), config.log, config.airframe.f_max)
             s = replay.build_spec(p, f.dt)
             s.smooth = smooth
-            write_arrays(out, f, config, _core.run_replay(s, f.x, f.f, f.reference))
+            write_result(out, f, config, _core.run_replay(s, f.x, f.f, f.reference))
 
         end_to_end(True)  # warm: facet table cache, imports
         e2e_causal = best_of(lambda: end_to_end(False), args.repeats)[0]
@@ -100,23 +99,6 @@ def main() -> None:
         f"end to end as quadcap replay runs it (hover model, thrust scales, one causal and two "
         f"smoothed passes, events, write): {e2e_tree:.3f} s (target <= 1 s), "
         f"{e2e_tree / e2e_causal:.2f}x the causal-only pass"
-    )
-
-
-def write_arrays(out: Path, flight, config, result) -> None:
-    """The replay file of one C++ result (formats.replay), every series the result holds."""
-    arrays = {fmt.MEASURED_X: flight.x, **replay.result_arrays(result), fmt.COMMAND_F: flight.f}
-    fmt.write(
-        out,
-        time=flight.time,
-        arrays=arrays,
-        command=flight.command,
-        command_topic=flight.command_topic,
-        identity=flight.identity,
-        summary={},
-        assessment={},
-        rho_units="1",
-        config_text=config.text,
     )
 
 

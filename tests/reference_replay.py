@@ -6,7 +6,11 @@ the standard deviation of k_hat from the covariance of d."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+from quadcap import replay
+from quadcap.formats import replay as fmt
 from quadcap.scenario import Plan
 from quadcap.specs import per_step_tuning
 from reference_loop import Reference, jacobian
@@ -146,3 +150,22 @@ def replay_reference(
     out.update({f"{k}_smooth": np.array(v) for k, v in smoothed.items()})
     out["cov_smooth"] = ps
     return out
+
+
+def write_result(out: Path, flight, config, result) -> dict[str, np.ndarray]:
+    """The replay file (formats.replay) of one C++ `run_replay` result, every series it holds,
+    with an empty summary and assessment; the arrays written."""
+    arrays = {fmt.MEASURED_X: flight.x, **replay.result_arrays(result), fmt.COMMAND_F: flight.f}
+    fmt.write(
+        out,
+        time=flight.time,
+        arrays=arrays,
+        command=flight.command,
+        command_topic=flight.command_topic,
+        identity=flight.identity,
+        summary={},
+        assessment={},
+        rho_units="1",
+        config_text=config.text,
+    )
+    return arrays

@@ -16,7 +16,7 @@ from quadcap.formats import replay as fmt
 from quadcap.scenario import plan, simulate
 from quadcap.schema import packaged_config, read_yaml
 from reference_loop import Reference
-from reference_replay import KEYS, replay_reference
+from reference_replay import KEYS, replay_reference, write_result
 from synthetic_log import BOOT_OFFSET, LogPlan, write_log
 
 CPP_FIELDS = dict(
@@ -333,21 +333,9 @@ def test_replay_file_holds_the_new_series(quad_step, tmp_path):
     import h5py
 
     config, flight, result, _, _ = quad_step
-    arrays = {fmt.MEASURED_X: flight.x, **replay.result_arrays(result), fmt.COMMAND_F: flight.f}
-    assert {*replay.CAUSAL_SERIES, *replay.SMOOTHED_SERIES} <= set(arrays)
     out = tmp_path / "r.h5"
-    fmt.write(
-        out,
-        time=flight.time,
-        arrays=arrays,
-        command=flight.command,
-        command_topic=flight.command_topic,
-        identity=flight.identity,
-        summary={},
-        assessment={},
-        rho_units="1",
-        config_text=config.text,
-    )
+    arrays = write_result(out, flight, config, result)
+    assert {*replay.CAUSAL_SERIES, *replay.SMOOTHED_SERIES} <= set(arrays)
     back = fmt.read(out)
     for key, values in arrays.items():
         np.testing.assert_array_equal(back.arrays[key], np.asarray(values), err_msg=key)
