@@ -22,6 +22,7 @@ from timing import best_of, recorded
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the reference trial
 
 import reference_epsilon as ref  # noqa: E402
+from conftest import loopback_cluster  # noqa: E402
 from quadcap.config import load_config  # noqa: E402
 from quadcap.epsilon import measure_epsilon, trial_problem  # noqa: E402
 from quadcap.schema import packaged_config  # noqa: E402
@@ -80,14 +81,7 @@ def main() -> None:
         print("  Dask: not installed (pip install 'quadcap[dask]'), skipped")
         return
     start = time.perf_counter()
-    with distributed.LocalCluster(
-        n_workers=1,
-        threads_per_worker=2,
-        processes=False,
-        host="127.0.0.1",
-        protocol="tcp://",
-        dashboard_address=None,
-    ) as cluster:
+    with loopback_cluster(distributed) as cluster:
         t_up = time.perf_counter() - start
 
         def remote():

@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
+from typing import Any
 
 import pytest
 from quadcap.config import parse_config
@@ -42,16 +43,21 @@ def write_yaml(tmp_path: Path):
     return write
 
 
-@pytest.fixture(scope="module")
-def local_cluster():
-    """A Dask LocalCluster on 127.0.0.1 (threads, one worker); skips without quadcap[dask]."""
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(
+def loopback_cluster(distributed: Any) -> Any:
+    """A Dask LocalCluster (of the `distributed` module given) on 127.0.0.1: one in-process
+    worker of two threads, no dashboard (also for benchmarks/bench_epsilon.py)."""
+    return distributed.LocalCluster(
         n_workers=1,
         threads_per_worker=2,
         processes=False,
         host="127.0.0.1",
         protocol="tcp://",
         dashboard_address=None,
-    ) as cluster:
+    )
+
+
+@pytest.fixture(scope="module")
+def local_cluster():
+    """A Dask LocalCluster on 127.0.0.1 (threads, one worker); skips without quadcap[dask]."""
+    with loopback_cluster(pytest.importorskip("distributed")) as cluster:
         yield cluster
