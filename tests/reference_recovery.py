@@ -13,6 +13,17 @@ RANK_TOLERANCE = 1e-10
 ZERO_MARGIN = 1e-10
 
 
+def random_system(rng: np.random.Generator, n: int, p: int, m: int):
+    """(A, B, B_f, f_min, f_max, G) of a random recovery problem (n states, p channels, m
+    rotors), G = B_f f at a random f within the rotor bounds."""
+    a = rng.normal(size=(n, n)) * 0.7
+    b = rng.normal(size=(n, p))
+    bf = rng.normal(size=(p, m))
+    lo = rng.uniform(-1.0, 0.0, size=m)
+    hi = lo + rng.uniform(0.2, 2.0, size=m)
+    return a, b, bf, lo, hi, bf @ rng.uniform(lo, hi)
+
+
 def zero_order_hold(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     n, p = b.shape
     aug = np.zeros((n + p, n + p))

@@ -11,6 +11,7 @@ import quadcap
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from quadcap.recovery import acai_table, recovery_system, recovery_table
+from reference_recovery import random_system
 
 
 def health_cases(rng: np.random.Generator, m: int, count: int) -> np.ndarray:
@@ -89,12 +90,8 @@ def test_acai_table_single_and_double_failures():
 def test_random_recovery_tables_equal_direct(seed, n, p, extra, steps):
     rng = np.random.default_rng(seed)
     m = p + extra
-    a = rng.normal(size=(n, n)) * 0.7
-    b = rng.normal(size=(n, p))
-    bf = rng.normal(size=(p, m))
-    lo = rng.uniform(-1.0, 0.0, size=m)
-    hi = lo + rng.uniform(0.2, 2.0, size=m)
-    g = bf @ rng.uniform(lo, hi) * 0.5
+    a, b, bf, lo, hi, g = random_system(rng, n, p, m)
+    g = g * 0.5
     table = quadcap.FacetTable.recovery(a, b, bf, lo, hi, g, 0.7, steps)
     cases = health_cases(rng, m, 8)
     direct = [quadcap.recovery_degree(a, b, bf * k, lo, hi, g, 0.7, steps) for k in cases]

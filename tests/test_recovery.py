@@ -20,14 +20,10 @@ def close(a: float, b: float, rel: float = 1e-9) -> bool:
 
 
 def random_system(seed: int, n: int, p: int, m: int):
+    """A random recovery problem whose G is moved off B_f's range a little."""
     rng = np.random.default_rng(seed)
-    a = rng.normal(size=(n, n)) * 0.7
-    b = rng.normal(size=(n, p))
-    bf = rng.normal(size=(p, m))
-    lo = rng.uniform(-1.0, 0.0, size=m)
-    hi = lo + rng.uniform(0.2, 2.0, size=m)
-    g = bf @ rng.uniform(lo, hi) + rng.normal(size=p) * 0.05
-    return a, b, bf, lo, hi, g
+    a, b, bf, lo, hi, g = ref.random_system(rng, n, p, m)
+    return a, b, bf, lo, hi, g + rng.normal(size=p) * 0.05
 
 
 @settings(max_examples=40, deadline=None)
