@@ -4,6 +4,16 @@ from __future__ import annotations
 
 from hypothesis import strategies as st
 
+# The sizes of a random recovery problem (reference_recovery.random_system): its seed, n states,
+# p channels, p + extra rotors, and N zero-order-hold steps.
+RECOVERY_SIZES = {
+    "seed": st.integers(0, 2**31 - 1),
+    "n": st.integers(1, 5),
+    "p": st.integers(1, 3),
+    "extra": st.integers(0, 2),
+    "steps": st.integers(1, 3),
+}
+
 
 @st.composite
 def airframe_configs(draw, rotor_counts=(4, 6)):

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import quadcap
 from hypothesis import given, settings
-from hypothesis import strategies as st
 from quadcap.recovery import acai_table, recovery_system, recovery_table
 from reference_recovery import random_system
+from strategies import RECOVERY_SIZES
 
 
 def health_cases(rng: np.random.Generator, m: int, count: int) -> np.ndarray:
@@ -80,13 +80,7 @@ def test_acai_table_single_and_double_failures():
 
 
 @settings(max_examples=25, deadline=None)
-@given(
-    seed=st.integers(0, 2**31 - 1),
-    n=st.integers(1, 5),
-    p=st.integers(1, 3),
-    extra=st.integers(0, 2),
-    steps=st.integers(1, 3),
-)
+@given(**RECOVERY_SIZES)
 def test_random_recovery_tables_equal_direct(seed, n, p, extra, steps):
     rng = np.random.default_rng(seed)
     m = p + extra

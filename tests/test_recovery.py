@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from quadcap import _core, recovery
 from quadcap.recovery import airframe_recovery_degree, recovery_system, subset_count
+from strategies import RECOVERY_SIZES
 
 
 def close(a: float, b: float, rel: float = 1e-9) -> bool:
@@ -27,14 +28,7 @@ def random_system(seed: int, n: int, p: int, m: int):
 
 
 @settings(max_examples=40, deadline=None)
-@given(
-    seed=st.integers(0, 2**31 - 1),
-    n=st.integers(1, 5),
-    p=st.integers(1, 3),
-    extra=st.integers(0, 2),
-    steps=st.integers(1, 3),
-    horizon=st.floats(0.1, 2.0),
-)
+@given(**RECOVERY_SIZES, horizon=st.floats(0.1, 2.0))
 def test_matches_numpy_reference_on_random_systems(seed, n, p, extra, steps, horizon):
     a, b, bf, lo, hi, g = random_system(seed, n, p, p + extra)
     got = quadcap.recovery_degree(a, b, bf, lo, hi, g, horizon, steps)
