@@ -47,6 +47,20 @@ private:
     Effectiveness g_;
 };
 
+// Sizes the causal series to `rows` rows (m rotors), keeping the rows they hold: allocates
+// them (uninitialised) at the start and cuts them where the filter failed.
+void size_causal_series(ReplayResult& out, Eigen::Index rows, int m) {
+    out.x_hat.conservativeResize(rows, 8);
+    out.d_hat.conservativeResize(rows, 4);
+    out.k_hat.conservativeResize(rows, m);
+    out.k_std.conservativeResize(rows, m);
+    out.capability.conservativeResize(rows);
+    out.rho_fit.conservativeResize(rows);
+    out.rho_exact.conservativeResize(rows);
+    out.innovation.conservativeResize(rows, 8);
+    out.innovation_variance.conservativeResize(rows, 8);
+}
+
 }  // namespace
 
 ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& measured,
@@ -73,15 +87,7 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     if (!thrust.allFinite()) throw std::invalid_argument("thrust: not finite");
 
     ReplayResult out;
-    out.x_hat.resize(n, 8);
-    out.d_hat.resize(n, 4);
-    out.k_hat.resize(n, m);
-    out.k_std.resize(n, m);
-    out.capability.resize(n);
-    out.rho_fit.resize(n);
-    out.rho_exact.resize(n);
-    out.innovation.resize(n, 8);
-    out.innovation_variance.resize(n, 8);
+    size_causal_series(out, n, m);
     // Filled as the filter goes (reserved, not value-initialised: zeroing 1.3 kB a step cost
     // a fifth of the smoothing).
     std::vector<FilterRecord> records;
@@ -137,17 +143,7 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     if (spec.smooth && rows == n)  // the last row's record (its command and walk are not used)
         records.push_back({assessment.estimate(), assessment.filter_model().covariance(),
                            Control::Zero(), Eigen::Matrix4d::Zero()});
-    if (rows < n) {
-        out.x_hat.conservativeResize(rows, Eigen::NoChange);
-        out.d_hat.conservativeResize(rows, Eigen::NoChange);
-        out.k_hat.conservativeResize(rows, Eigen::NoChange);
-        out.k_std.conservativeResize(rows, Eigen::NoChange);
-        out.capability.conservativeResize(rows);
-        out.rho_fit.conservativeResize(rows);
-        out.rho_exact.conservativeResize(rows);
-        out.innovation.conservativeResize(rows, Eigen::NoChange);
-        out.innovation_variance.conservativeResize(rows, Eigen::NoChange);
-    }
+    if (rows < n) size_causal_series(out, rows, m);
 
     const Eigen::Index smoothed_rows = spec.smooth ? rows : 0;
     out.x_smooth.resize(smoothed_rows, 8);
