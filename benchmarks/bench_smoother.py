@@ -1,9 +1,9 @@
 """Cost of the fixed-interval smoother of `quadcap replay` on a 4-minute synthetic PX4 log
 (body rates at 250 Hz, 60,000 clock steps): the C++ replay with and without the backward
-pass; the smoothing stage (backward pass and the assessment at the smoothed estimate) against
-its NumPy port (tests/reference_replay.py), target >= 100x; and `quadcap replay` end to end
-(read, align, the diagnosis with its three passes, write), target <= 1 s, as a ratio to one
-causal pass read to write.
+pass; the backward pass against its NumPy port (tests/reference_replay.py: `rts`), target >=
+100x, the C++ side timed with the assessment at the smoothed estimate (an upper bound); and
+`quadcap replay` end to end (read, align, the diagnosis with its three passes, write), target
+<= 1 s, as a ratio to one causal pass read to write.
 
     python benchmarks/bench_smoother.py [--minutes 4] [--repeats 3] [--baseline-steps 1500]
 
@@ -13,7 +13,6 @@ The NumPy port runs only the first steps (the machine is shared).
 from __future__ import annotations
 
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -58,23 +57,14 @@ def main() -> None:
 
     steps = len(flight.time)
     n = min(args.baseline_steps, steps)
-    t0 = time.perf_counter()
-    ref_run = replay_reference(p, flight.x[:n], flight.f[:n], flight.dt)
-    ref_seconds = time.perf_counter() - t0
+    x, f = flight.x[:n], flight.f[:n]
+    ref_run = best_of(lambda: replay_reference(p, x, f, flight.dt), 1)[1]
     ref = Reference(config.airframe, p)
     q, r_d = specs.per_step_tuning(config, flight.dt)
     ref.qd = np.concatenate([np.zeros(4), q, r_d])
     xs = np.hstack([ref_run["x_hat"], ref_run["d_hat"]])
-    u_c = flight.f[:n] @ ref.bf.T
-    t0 = time.perf_counter()
-    rts(ref, xs, ref_run["cov"], u_c, flight.dt)
-    numpy_step = (time.perf_counter() - t0) / n
-    # The NumPy port of the whole smoothing stage: its run with smoothing less its run without
-    # (the backward pass, then k_hat, k_std and P at the smoothed estimate; no exact margin,
-    # which the C++ stage also evaluates)
-    t0 = time.perf_counter()
-    replay_reference(p, flight.x[:n], flight.f[:n], flight.dt, smooth=True)
-    numpy_stage = (time.perf_counter() - t0) / n - ref_seconds / n
+    u_c = f @ ref.bf.T
+    numpy_step = best_of(lambda: rts(ref, xs, ref_run["cov"], u_c, flight.dt), args.repeats)[0] / n
     stage_step = (smoothed[0] - causal[0]) / steps  # backward pass and smoothed assessment
 
     print(f"log: {args.minutes:g} min, {steps} clock steps at {1 / flight.dt:.0f} Hz")
@@ -83,13 +73,10 @@ def main() -> None:
         f"({smoothed[0] / causal[0]:.2f}x the causal run)"
     )
     print(
-        f"smoothing stage (backward pass and the assessment at the smoothed estimate): C++ "
-        f"{stage_step * 1e6:.2f} us/step, its NumPy port {numpy_stage * 1e6:.0f} us/step "
-        f"({n} steps): {numpy_stage / stage_step:.0f}x (target >= 100x)"
-    )
-    print(
-        f"backward pass alone in NumPy {numpy_step * 1e6:.0f} us/step: "
-        f">= {numpy_step / stage_step:.0f}x the C++ stage, which holds it"
+        f"smoother: C++ {stage_step * 1e6:.2f} us/step (backward pass and the assessment at "
+        f"the smoothed estimate, an upper bound on the backward pass), NumPy port of the "
+        f"backward pass {numpy_step * 1e6:.0f} us/step ({n} steps): >= "
+        f"{numpy_step / stage_step:.0f}x (target >= 100x)"
     )
     print(
         f"one C++ pass, read to write: {e2e_smooth:.3f} s with smoothing, {e2e_causal:.3f} s "
