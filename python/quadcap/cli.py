@@ -50,6 +50,11 @@ def in_options(text: str, command: click.Command) -> str:
     return options[head] + colon + rest if colon and head in options else text
 
 
+class _Interrupted(BaseException):
+    """An interruption carried past click's main, which would print an empty line on stderr for
+    a KeyboardInterrupt before its Abort; `_Cli.main` reports it (`interrupt.by_signal`)."""
+
+
 class _Command(click.Command):
     """A command whose ConfigErrors name its options (`in_options`)."""
 
@@ -58,6 +63,8 @@ class _Command(click.Command):
             return super().invoke(ctx)
         except ConfigError as exc:
             raise ConfigError(in_options(str(exc), self)) from exc
+        except KeyboardInterrupt as exc:
+            raise _Interrupted from exc
 
 
 class _Cli(click.Group):
@@ -264,9 +271,11 @@ def config_show(name: str, figure: str | None, force: bool) -> None:
 def config_copy(name: str, dest: str | None, force: bool) -> None:
     """Copy a packaged config (or an airframe preset written out) to DEST: a file, or a folder
     ending in / (default: NAME.yaml in the working directory)."""
-    from quadcap.formats.hdf5 import atomic_path
+    from quadcap.formats.hdf5 import atomic_path, check_name
 
     file_name, text = config_text(name)
+    if dest is not None:
+        check_name(dest, "DEST")
     if dest is not None and (dest.endswith(("/", "\\")) or Path(dest).is_dir()):
         if not Path(dest).is_dir():
             raise ConfigError(f"DEST: folder {dest} does not exist")
@@ -599,17 +608,14 @@ def export_command(results: str, folder: str, force: bool) -> None:
     """Export the time series of RESULTS (a simulation or replay file) as CSV: time, rotor
     health k and its deviation k_std, P and rho_hat (formats.series_csv)."""
     from quadcap.formats import series_csv
+    from quadcap.formats.hdf5 import output_folder
 
     kind = series_csv.kind_of(results)
-    target = Path(folder)
-    if target.exists() and not target.is_dir():
-        raise ConfigError(f"--csv: {target} is not a folder")
-    if not target.parent.is_dir():
-        raise ConfigError(f"--csv: folder {target.parent} does not exist")
-    target.mkdir(exist_ok=True)
-    for path in series_csv.paths(results, target, kind):
-        output_path(str(path), "", force, "--csv")
-    for path in series_csv.export(results, target):
+    with output_folder(folder, "--csv") as target:
+        for path in series_csv.paths(results, target, kind):
+            output_path(str(path), "", force, "--csv")
+        written = series_csv.export(results, target)
+    for path in written:
         click.echo(f"wrote {path}")
 
 

@@ -214,8 +214,8 @@ def read_csv_folder(path: Path) -> RawLog:
         )
     if not files:
         raise ConfigError(
-            f"{path}: no ulog2csv files (<name>_<topic>_<instance>.csv) of the topics "
-            f"{', '.join(TOPICS)}"
+            f"{path}: no .ulg logs and no ulog2csv files (<name>_<topic>_<instance>.csv) of "
+            f"the topics {', '.join(TOPICS[:3])} ... ({len(TOPICS)} topics)"
         )
     names = {_CSV_NAME.match(p.name).group("log") for p in files}  # type: ignore[union-attr]
     if len(names) > 1:
@@ -251,6 +251,8 @@ def read_raw(path: str | Path) -> RawLog:
         return read_csv_folder(path)
     if not path.exists():
         raise ConfigError(f"{path}: no such file or folder")
+    if not path.is_file():  # a pipe would block the read, a device never end it
+        raise ConfigError(f"{path}: not a regular file or folder, expected a .ulg log")
     return read_ulog(path)
 
 

@@ -28,7 +28,7 @@ from quadcap.airframe import STATES
 from quadcap.config import Config, measure_units
 from quadcap.flightlog import FlightLog
 from quadcap.formats import replay as replay_format
-from quadcap.formats.hdf5 import check_output, staged, together
+from quadcap.formats.hdf5 import check_name, check_output, staged, together
 from quadcap.scenario import assessment_attrs, plan
 from quadcap.schema import ConfigError, check_number
 from quadcap.specs import Plan, actuation, assessment_settings, per_step_tuning
@@ -599,6 +599,8 @@ def output_paths(logs: list[Path], output: str | None, force: bool) -> tuple[lis
     if len(set(names)) < len(names):
         twice = next(n for n in names if names.count(n) > 1)
         raise ConfigError(f"LOG: two logs named {twice!r} would write the same results file")
+    if output:
+        check_name(output, "output")
     if len(logs) == 1 and not (output and Path(output).is_dir()):
         result = check_output(Path(output or f"{names[0]}.h5"), "output", force)
         table = check_output(result.with_name(f"{result.stem}-events.csv"), "events table", force)

@@ -308,8 +308,9 @@ def _source(t: np.ndarray, **columns: np.ndarray) -> Any:
 
     values = np.column_stack(list(columns.values()))
     rows = sim.envelope_rows(values, SPANS)
-    data = {"t": np.asarray(t[rows], np.float32)}
-    data.update({k: np.asarray(v[rows], np.float32) for k, v in columns.items()})
+    with np.errstate(over="ignore"):  # beyond float32 (only a damaged file): shown as inf
+        data = {"t": np.asarray(t[rows], np.float32)}
+        data.update({k: np.asarray(v[rows], np.float32) for k, v in columns.items()})
     return ColumnDataSource(data=data)
 
 

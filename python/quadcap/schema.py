@@ -67,7 +67,16 @@ class _Loader(_BASE_LOADER):  # type: ignore[misc, valid-type]
                     break
         return super().construct_mapping(node, deep)
 
+    def construct_huge_int(self, node: Any) -> Any:
+        """An integer, or +-inf for one of more digits than Python converts (4,300): the
+        number checks then name its key as not finite."""
+        try:
+            return self.construct_yaml_int(node)
+        except ValueError:
+            return -math.inf if str(node.value).lstrip().startswith("-") else math.inf
 
+
+_Loader.add_constructor("tag:yaml.org,2002:int", _Loader.construct_huge_int)
 _LOADER: Any = _Loader
 
 

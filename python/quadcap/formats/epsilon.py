@@ -81,5 +81,5 @@ def read(path: str | Path, option: str = "RESULTS") -> tuple[dict[str, np.ndarra
     """The per-trial arrays (ARRAYS) and the summary of an epsilon file."""
     with hdf5.open_results(path, (KIND,), option) as f:
         hdf5.require(f, *ARRAYS)
-        arrays = {key: f[key][()] for key in ARRAYS}
+        arrays = {key: hdf5.numbers(f, key)[()] for key in ARRAYS}
         return arrays, hdf5.summary(f)

@@ -83,11 +83,11 @@ def read_fit(path: str | Path, family: str, option: str, rotors: int) -> StoredF
         key = f"{FITS}/{family}/{COEFFICIENTS}"
         if key not in f:
             raise ConfigError(f"{option}: {path} has no {key}")
-        coefficients = np.asarray(f[key][()], dtype=float)
+        coefficients = np.asarray(hdf5.numbers(f, key)[()], dtype=float)
         grid = None
         if family == SURROGATE:
             hdf5.require(f, f"{FITS}/{family}/{GRID}")
-            grid = np.asarray(f[f"{FITS}/{family}/{GRID}"][()], dtype=float).ravel()
+            grid = np.asarray(hdf5.numbers(f, f"{FITS}/{family}/{GRID}")[()], dtype=float).ravel()
     if grid is not None:
         if coefficients.shape != (len(grid),) * rotors:
             raise ConfigError(
@@ -109,15 +109,15 @@ def read(
     `grid`; settings) of a fit file."""
     with hdf5.open_results(path, (KIND,), option) as f:
         hdf5.require(f, SAMPLES, FITS, SETTINGS)
-        samples = {name: ds[()] for name, ds in f[SAMPLES].items()}
+        samples = {name: hdf5.numbers(f[SAMPLES], name)[()] for name in hdf5.group(f, SAMPLES)}
         fits = {}
-        for name, group in f[FITS].items():
-            hdf5.require(group, COEFFICIENTS)
+        for name in hdf5.group(f, FITS):
+            group = hdf5.group(f[FITS], name)
             fit = _plain(group.attrs)
-            fit[COEFFICIENTS] = group[COEFFICIENTS][()]
-            fit[GRID] = group[GRID][()].ravel() if GRID in group else None
+            fit[COEFFICIENTS] = hdf5.numbers(group, COEFFICIENTS)[()]
+            fit[GRID] = hdf5.numbers(group, GRID)[()].ravel() if GRID in group else None
             fits[name] = fit
-        settings = _plain(f[SETTINGS].attrs)
+        settings = _plain(hdf5.group(f, SETTINGS).attrs)
     return samples, fits, settings
 
 

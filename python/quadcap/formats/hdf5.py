@@ -50,28 +50,56 @@ NAME_MAX = 255  # bytes of a file name on Linux and macOS file systems
 _TEMPORARY_EXTRA = len(".") + len(".XXXXXXXX.tmp")  # what the temporary adds to a name
 
 
+PATH_MAX = 4096  # bytes of a whole path on Linux
+
+
+def shown(path: str | Path) -> str:
+    """A path as a one-line message shows it: as written, or escaped and cut."""
+    text = str(path)
+    return text if text.isprintable() and len(text) <= 160 else describe(text)
+
+
+def check_name(path: str | Path, option: str) -> Path:
+    """`path` if the system can take its name (checked before pathlib looks at it: a name or
+    path over the limit is an OSError there, not False), else a ConfigError naming `option`."""
+    path = Path(path)
+    name = len(os.fsencode(path.name))
+    if name + _TEMPORARY_EXTRA > NAME_MAX:
+        raise ConfigError(
+            f"{option}: file name {describe(path.name)} is too long "
+            f"({name} bytes; at most {NAME_MAX - _TEMPORARY_EXTRA})"
+        )
+    whole = len(os.fsencode(os.path.abspath(path)))
+    if whole + _TEMPORARY_EXTRA >= PATH_MAX:
+        raise ConfigError(
+            f"{option}: path {describe(str(path))} is too long "
+            f"({whole} bytes; at most {PATH_MAX - 1 - _TEMPORARY_EXTRA})"
+        )
+    too_long = next((p for p in path.parts if len(os.fsencode(p)) > NAME_MAX), None)
+    if too_long is not None:
+        raise ConfigError(f"{option}: folder name {describe(too_long)} is too long")
+    return path
+
+
 def check_output(path: str | Path, option: str, force: bool = False) -> Path:
     """An output file that can be written, or a ConfigError naming `option` (the parameter that
     gave it): its folder exists and is writable, it is not a folder, and it does not exist unless
     `force`. Called before any computation; without `force` the commit (`atomic_path`,
     `together`) refuses a file of that name that appeared since."""
-    path = Path(path)
+    path = check_name(path, option)
     folder = path.parent if str(path.parent) else Path(".")
-    if len(os.fsencode(path.name)) + _TEMPORARY_EXTRA > NAME_MAX:
-        raise ConfigError(
-            f"{option}: file name {describe(path.name)} is too long "
-            f"({len(os.fsencode(path.name))} bytes; at most {NAME_MAX - _TEMPORARY_EXTRA})"
-        )
     if path.is_dir():
-        raise ConfigError(f"{option}: {path} is a directory, expected a file name")
+        raise ConfigError(f"{option}: {shown(path)} is a directory, expected a file name")
     if not folder.is_dir():
-        raise ConfigError(f"{option}: folder {folder} does not exist")
+        raise ConfigError(f"{option}: folder {shown(folder)} does not exist")
     if path.exists() and not force:
-        raise ConfigError(f"{option}: {path} exists; pass `force` to replace it")
+        raise ConfigError(f"{option}: {shown(path)} exists; pass `force` to replace it")
     try:  # access() is not enough: root passes it on read-only and virtual file systems
         fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     except OSError as exc:
-        raise ConfigError(f"{option}: folder {folder} is not writable ({exc.strerror})") from None
+        raise ConfigError(
+            f"{option}: folder {shown(folder)} is not writable ({exc.strerror})"
+        ) from None
     os.close(fd)
     os.unlink(probe)
     if force:
@@ -79,6 +107,34 @@ def check_output(path: str | Path, option: str, force: bool = False) -> Path:
     else:
         _exclusive[os.path.abspath(path)] = option
     return path
+
+
+@contextlib.contextmanager
+def output_folder(path: str | Path, option: str) -> Iterator[Path]:
+    """A folder for outputs, checked like `check_output` (a ConfigError naming `option`) and
+    created if missing; removed again if the block fails while it is still empty, so a refused
+    or interrupted command leaves no folder either."""
+    path = check_name(path, option)
+    if os.path.lexists(path) and not path.is_dir():
+        raise ConfigError(f"{option}: {shown(path)} is not a folder")
+    created = not path.is_dir()
+    if created:
+        parent = path.parent if str(path.parent) else Path(".")
+        if not parent.is_dir():
+            raise ConfigError(f"{option}: folder {shown(parent)} does not exist")
+        try:
+            path.mkdir()
+        except OSError as exc:
+            raise ConfigError(
+                f"{option}: cannot create folder {shown(path)} ({exc.strerror})"
+            ) from None
+    try:
+        yield path
+    except BaseException:
+        if created:
+            with contextlib.suppress(OSError):
+                path.rmdir()
+        raise
 
 
 def _commit(pairs: Sequence[tuple[Path, Path]]) -> None:
@@ -373,6 +429,25 @@ def require(f: h5py.Group, *keys: str, attrs: Sequence[str] = ()) -> None:
             raise DamagedFile(f"no attribute {name}")
 
 
+def group(f: h5py.Group, key: str) -> h5py.Group:
+    """The group `key` of `f`, else DamagedFile."""
+    member = f.get(key)
+    if not isinstance(member, h5py.Group):
+        key = f"{f.name}/{key}".lstrip("/")
+        raise DamagedFile(f"no group {key}" if member is None else f"{key} is not a group")
+    return member
+
+
+def numbers(f: h5py.Group, key: str) -> h5py.Dataset:
+    """The dataset `key` of `f` holding numbers (any shape), else DamagedFile."""
+    ds = f.get(key)
+    if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "fiub":
+        what = "missing" if ds is None else "a group" if isinstance(ds, h5py.Group) else ds.dtype
+        key = f"{f.name}/{key}".lstrip("/")
+        raise DamagedFile(f"{key} is {what}, expected a dataset of numbers")
+    return ds
+
+
 def summary(f: h5py.File) -> dict[str, Any]:
     """The `summary` attribute: a JSON object (empty when there is none), else DamagedFile."""
     try:
@@ -398,18 +473,42 @@ def open_results(path: str | Path, kinds: Sequence[str], option: str) -> Iterato
         reason = "no such file" if not path.exists() else f"not an HDF5 file ({_first(exc)})"
         raise ConfigError(f"{option}: {path}: {reason}") from None
     with f:
-        kind = text_attr(f, KIND) if KIND in f.attrs else None
+        try:
+            kind = text_attr(f, KIND) if KIND in f.attrs else None
+        except OSError as exc:  # the root's attributes cannot be decoded
+            raise ConfigError(f"{option}: {path} is damaged ({_first(exc)})") from None
         if kind not in kinds:
             raise ConfigError(
                 f"{option}: {path} is not a quadcap {' or '.join(kinds)} file "
                 f"(kind {describe(kind)})"
             )
         try:
+            _hard_links_only(f)
             yield f
         except (DamagedFile, OSError) as exc:
             raise ConfigError(
                 f"{option}: {path} is damaged or incomplete ({_first(exc)})"
             ) from None
+
+
+_DEPTH = 4  # groups within groups of a results file: the writers use 2
+_LINKS = {h5py.SoftLink: "a soft link", h5py.ExternalLink: "a link to another file"}
+
+
+def _hard_links_only(group: h5py.Group, depth: int = 0) -> None:
+    """DamagedFile if the file holds a soft or external link (the writers make neither; a
+    reader would follow it into another file, or loop) or groups nested deeper than any writer
+    makes them (a hard link to a parent group)."""
+    if depth > _DEPTH:
+        raise DamagedFile(f"{group.name} is nested deeper than {_DEPTH} groups")
+    for name in group:
+        link = group.get(name, getlink=True)
+        if not isinstance(link, h5py.HardLink):
+            key = f"{group.name}/{name}".lstrip("/")
+            raise DamagedFile(f"{key} is {_LINKS.get(type(link))}")
+        member = group[name]
+        if isinstance(member, h5py.Group):
+            _hard_links_only(member, depth + 1)
 
 
 def _first(exc: BaseException) -> str:

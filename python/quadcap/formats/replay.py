@@ -118,7 +118,9 @@ def _is_event(e: Any) -> bool:
         and isinstance(e.get("rotor"), int)
         and _number(e.get("onset"))
         and _number(e.get("end"), null=True)
+        and isinstance(e.get("ended"), str)
         and _number(e.get("health"))
+        and all(_number(e.get(k), null=True) for k in ("health_low", "health_high", "detected"))
     )
 
 
@@ -135,8 +137,14 @@ simulation.LAYOUTS[KIND] = (
         "hover_infeasible": lambda v: isinstance(v, list) and all(_is_span(s) for s in v),
         "capability_min": simulation.NUMBER_OR_NULL,
         "rho_hat_exact_min": simulation.NUMBER_OR_NULL,
+        "estimate": (str,),
+        "control_lost": lambda v: v is None or (isinstance(v, dict) and _number(v.get("time"))),
     },
 )
+# The summary keys the events table (`event_rows`) reads: a file without them is damaged.
+simulation.SUMMARY_REQUIRED[KIND] = (
+    "estimate", "control_lost", "events", "capability_min", "rho_hat_exact_min",
+)  # fmt: skip
 
 
 def read(

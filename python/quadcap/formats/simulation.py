@@ -162,9 +162,17 @@ def check_space(path: str | Path, steps: int, rotors: int) -> None:
     need, free = file_bytes(steps, rotors), shutil.disk_usage(folder).free
     if need > free:
         raise ConfigError(
-            f"sim.duration: {steps:,} steps need about {need / 1e9:.2f} GB of results, "
-            f"{folder} has {free / 1e9:.2f} GB free"
+            f"sim.duration: {steps:,} steps need about {_size(need)} of results, "
+            f"the folder {hdf5.shown(folder.absolute())} has {_size(free)} free"
         )
+
+
+def _size(n: float) -> str:
+    """Bytes in the unit that shows them (a full disk may have a few kB free)."""
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{n:.0f} B"
 
 
 @contextlib.contextmanager
@@ -232,10 +240,11 @@ def read(
         datasets, units = _series(f, required)
         n = f[hdf5.TIME].shape[0]
         if envelope is None or n <= 2 * envelope:
-            time, arrays = f[hdf5.TIME][()], {k: ds[()] for k, ds in datasets.items()}
+            time = np.asarray(f[hdf5.TIME][()], dtype=float)
+            arrays = {k: np.asarray(ds[()], dtype=float) for k, ds in datasets.items()}
         else:
             time, arrays = _read_envelope(f[hdf5.TIME], datasets, -(-n // envelope))
-        summary = _summary(f, summary_types)
+        summary = _summary(f, summary_types, SUMMARY_REQUIRED.get(hdf5.text_attr(f, hdf5.KIND), ()))
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         assessment = dict(f["assessment"].attrs)
         return Results(
@@ -249,6 +258,8 @@ SHARED_LAYOUT: tuple[tuple[str, ...], dict[str, Check]] = (
     (ESTIMATE_X, ESTIMATE_K, P, RHO_EXACT),
     {},
 )
+# By kind of file: the summary keys a reader cannot do without (formats.replay adds its own).
+SUMMARY_REQUIRED: dict[str, tuple[str, ...]] = {}
 # By kind of file this reader serves (formats.replay adds its own): the series that must be
 # there, and the summary's keys the readers use with the JSON types each may take.
 LAYOUTS: dict[str, tuple[tuple[str, ...], dict[str, Check]]] = {
@@ -270,9 +281,12 @@ def _series(f: Any, required: tuple[str, ...]) -> tuple[dict[str, Any], dict[str
     """The time series of a file by key, with their units, checked against the layout before
     anything is read: `required` present, each a numeric dataset with a row per `time` and the
     columns of its name (`layout`). DamagedFile otherwise."""
-    if not isinstance(f.get(hdf5.TIME, getlink=False), h5py.Dataset) or f[hdf5.TIME].ndim != 1:
-        raise hdf5.DamagedFile(f"{hdf5.TIME} is not a 1-D dataset")
-    n = f[hdf5.TIME].shape[0]
+    time = f.get(hdf5.TIME, getlink=False)
+    if not isinstance(time, h5py.Dataset) or time.ndim != 1 or time.dtype.kind not in "fiu":
+        raise hdf5.DamagedFile(f"{hdf5.TIME} is not a 1-D dataset of numbers")
+    n = time.shape[0]
+    if n == 0:
+        raise hdf5.DamagedFile(f"{hdf5.TIME} has no rows")
     rotors = f["rotor"].shape[0] if isinstance(f.get("rotor"), h5py.Dataset) else None
     datasets, units = {}, {}
     for group in GROUPS:
@@ -306,9 +320,13 @@ def _series(f: Any, required: tuple[str, ...]) -> tuple[dict[str, Any], dict[str
     return datasets, units
 
 
-def _summary(f: Any, types: dict[str, Check]) -> dict[str, Any]:
-    """The `summary` attribute: a JSON object whose keys have the types the readers use."""
+def _summary(f: Any, types: dict[str, Check], required: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The `summary` attribute: a JSON object whose keys have the types the readers use, with
+    each of `required`."""
     summary = hdf5.summary(f)
+    missing = next((key for key in required if key not in summary), None)
+    if missing is not None:
+        raise hdf5.DamagedFile(f"the summary has no {missing}")
     for key, allowed in types.items():
         value = summary.get(key)
         if key not in summary:
@@ -341,9 +359,9 @@ def _read_envelope(
     kept: dict[str, list[np.ndarray]] = {k: [] for k in datasets}
     for a in range(0, n, step):
         interrupt.checkpoint()
-        block = {k: ds[a : a + step] for k, ds in datasets.items()}
+        block = {k: np.asarray(ds[a : a + step], dtype=float) for k, ds in datasets.items()}
         rows = _extremes(block, span, first=a == 0, last=a + step >= n)
-        kept_t.append(time[a : a + step][rows])
+        kept_t.append(np.asarray(time[a : a + step][rows], dtype=float))
         for k, values in block.items():
             kept[k].append(values[rows])
     return np.concatenate(kept_t), {k: np.concatenate(v) for k, v in kept.items()}
