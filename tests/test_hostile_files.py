@@ -356,3 +356,42 @@ def test_an_interruption_is_exactly_one_line(tmp_path):
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130 and err == "quadcap: interrupted\n", repr(err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.yaml"]
+
+
+def test_nan_timestamps_in_a_csv_topic_are_named(results_files, tmp_path):
+    """A block of NaN timestamps made an 'empty flight window ... to inf s ... step of nan s'."""
+    log = tmp_path / "log"
+    shutil.copytree(results_files["log"].parent / "synthetic_csv", log)
+    path = next(log.glob("*vehicle_angular_velocity_0.csv"))
+    lines = path.read_text().splitlines()
+    names = lines[0].split(",")
+    for i in range(400, 450):
+        row = lines[i].split(",")
+        row[names.index("timestamp")] = "nan"
+        lines[i] = ",".join(row)
+    path.write_text("\n".join(lines) + "\n")
+    config = str(results_files["log"].parent / "px.yaml")
+    line = one_line(quadcap(["replay", "log", "--config", config, "-o", "r.h5"], tmp_path),
+                    "vehicle_angular_velocity_0.csv")  # fmt: skip
+    assert "timestamp is not a number on line 401" in line, line
+
+
+def test_a_gap_that_fits_in_memory_is_still_refused(results_files, tmp_path):
+    """Every topic's clock jumps by 10^4 s halfway through a 6 s log: 2.5 million rows fit in
+    memory, so the size guard let the replay hold the last samples for 10,000 s (54 s, 8 GB,
+    a 1.8 GB file). A clock of many more rows than body-rate samples is refused."""
+    log = tmp_path / "log"
+    shutil.copytree(results_files["log"].parent / "synthetic_csv", log)
+    for path in log.glob("*.csv"):
+        lines = path.read_text().splitlines()
+        names, rows = lines[0].split(","), [r.split(",") for r in lines[1:]]
+        for r in rows[len(rows) // 2 :]:
+            for j, name in enumerate(names):
+                if name in ("timestamp", "timestamp_sample"):
+                    r[j] = str(int(r[j]) + 10**10)
+        path.write_text("\n".join([lines[0], *(",".join(r) for r in rows)]) + "\n")
+    config = str(results_files["log"].parent / "px.yaml")
+    line = one_line(quadcap(["replay", "log", "--config", config, "-o", "r.h5"], tmp_path),
+                    "rows a sample")  # fmt: skip
+    assert "samples of vehicle_angular_velocity" in line and "--start/--end" in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["log"]

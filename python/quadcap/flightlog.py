@@ -196,6 +196,10 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], bool]:
         raise ConfigError(f"{path}: not a ulog2csv file ({str(exc).splitlines()[0]})") from None
     if values.shape[0] and values.shape[1] != len(header):
         raise ConfigError(f"{path}: rows do not match the {len(header)} header columns")
+    for j, name in enumerate(header):  # a clock of NaN would pass for an empty flight window
+        if name in ("timestamp", "timestamp_sample") and not np.isfinite(values[:, j]).all():
+            line = int(np.argmin(np.isfinite(values[:, j]))) + 2
+            raise ConfigError(f"{path}: {name} is not a number on line {line}")
     return {name: values[:, j] for j, name in enumerate(header)} if values.size else {}, cut
 
 
@@ -563,6 +567,7 @@ def check_thrust_model(
 
 
 MIN_STEP = 1e-4  # s: no body-rate topic is logged faster than 10 kHz
+HELD_ROWS, MIN_HELD = 2, 1000  # clock rows at most per body-rate sample (plus a few seconds)
 MAX_CLOCK_ROWS = 20_000_000  # rows of one replay clock (5.5 h at 1 kHz)
 
 
@@ -585,16 +590,26 @@ def check_clock(
             f"bursts?); expected at least {MIN_STEP * 1e6:.0f} us"
         )
     need, memory = clock_bytes(rows, rotors), memory_limit()
-    if rows <= MAX_CLOCK_ROWS and need <= memory / 2:
+    samples = len(times.get(topic, ()))
+    # Most rows would hold no body-rate sample of their own: a gap of the timestamps that fits
+    # in memory would still be assessed as a flight of held samples.
+    held = rows > HELD_ROWS * samples + MIN_HELD
+    if rows <= MAX_CLOCK_ROWS and need <= memory / 2 and not held:
         return
     gaps = {name: np.diff(t) for name, t in times.items() if len(t) > 1}
     name = max(gaps, key=lambda k: gaps[k].max())
     at = int(np.argmax(gaps[name]))
+    gap = f"the longest gap: {gaps[name][at]:,.4g} s in {name} at {times[name][at]:,.3f} s"
+    if rows <= MAX_CLOCK_ROWS and need <= memory / 2:
+        raise ConfigError(
+            f"{log.path}: the clock would have {rows:,} rows of {dt * 1e3:.3g} ms for "
+            f"{samples:,} samples of {topic} (at most {HELD_ROWS} rows a sample); {gap} "
+            "(use `start`/`end`)"
+        )
     raise ConfigError(
         f"{log.path}: the clock would have {rows:,} rows of {dt * 1e3:.3g} ms (about "
         f"{need / 1e9:,.3g} GB; at most {MAX_CLOCK_ROWS:,} rows and half the memory, "
-        f"{memory / 2e9:.3g} GB); the longest gap: {gaps[name][at]:,.4g} s in {name} at "
-        f"{times[name][at]:,.3f} s (use `start`/`end`)"
+        f"{memory / 2e9:.3g} GB); {gap} (use `start`/`end`)"
     )
 
 
