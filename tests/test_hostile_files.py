@@ -395,3 +395,27 @@ def test_a_gap_that_fits_in_memory_is_still_refused(results_files, tmp_path):
                     "rows a sample")  # fmt: skip
     assert "samples of vehicle_angular_velocity" in line and "--start/--end" in line, line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["log"]
+
+
+@pytest.mark.parametrize(
+    "args, option",
+    [
+        (["simulate", "s.yaml", "-o", "run.html", "--report"], "--report"),
+        (["simulate", "s.yaml", "-o", "run.ulg", "--ulog", "run.ulg"], "--ulog"),
+        (
+            ["fit-rho", "--samples", "10", "--steps", "3", "-o", "f.png", "--plot", "f.png"],
+            "--plot",
+        ),
+        (["replay", "LOG", "--config", "px.yaml", "-o", "r.html", "--report"], "--report"),
+    ],
+    ids=["simulate-report", "simulate-ulog", "fit-rho-plot", "replay-report"],
+)
+def test_two_outputs_of_one_name_are_refused(args, option, results_files, tmp_path):
+    """Both outputs were written under the one name, the later replacing the earlier (a lost
+    result; simulate said 'wrote run.html' twice), or fit-rho blamed 'another program'."""
+    (tmp_path / "s.yaml").write_text("airframe: {preset: paper}\nsim: {duration: 0.1}\n")
+    shutil.copy(results_files["log"].parent / "px.yaml", tmp_path / "px.yaml")
+    args = [str(results_files["log"]) if a == "LOG" else a for a in args]
+    line = one_line(quadcap([*args, "--quiet"], tmp_path), option)
+    assert "written twice" in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["px.yaml", "s.yaml"]

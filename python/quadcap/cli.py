@@ -59,6 +59,7 @@ class _Command(click.Command):
     """A command whose ConfigErrors name its options (`in_options`)."""
 
     def invoke(self, ctx: click.Context) -> Any:
+        _outputs.clear()
         try:
             return super().invoke(ctx)
         except ConfigError as exc:
@@ -136,7 +137,25 @@ def output_path(output: str | None, default: str, force: bool, option: str = "-o
     its folder must exist, and an existing file is replaced only with --force."""
     from quadcap.formats.hdf5 import check_output
 
-    return check_output(Path(output) if output else Path.cwd() / default, option, force)
+    path = check_output(Path(output) if output else Path.cwd() / default, option, force)
+    return claimed(path, option)
+
+
+# The output files of the command running, by absolute path: the option that named each.
+_outputs: dict[str, str] = {}
+
+
+def claimed(path: Path, option: str) -> Path:
+    """`path`, unless another output of this command has its name (`-o run.html --report`,
+    `-o run.ulg --ulog run.ulg`): the later file would replace the earlier."""
+    key = str(path.absolute())
+    if key in _outputs:
+        raise ConfigError(
+            f"{option}: {path} would be written twice (also as {_outputs[key]}); each output "
+            "needs a name of its own"
+        )
+    _outputs[key] = option
+    return path
 
 
 @contextlib.contextmanager
@@ -521,11 +540,14 @@ def replay(
     rp.check_window(start, end)  # input before output
     paths = rp.expand_logs(list(logs))
     outputs, table = rp.output_paths(paths, output, force)
+    for path in (*outputs, table):
+        claimed(path, "-o/--output")
     if with_report:
         from quadcap import report
 
         page = report.beside(outputs, table)
-        report.check_outputs(outputs, page, force)
+        for path in dict.fromkeys((*report.check_outputs(outputs, page, force), page)):
+            claimed(path, "--report")
     with (
         build_notices(quiet),
         progress("logs", len(paths), quiet or as_json or len(paths) == 1) as update,
