@@ -154,7 +154,8 @@ def replay_reference(
 
 def write_result(out: Path, flight, config, result) -> dict[str, np.ndarray]:
     """The replay file (formats.replay) of one C++ `run_replay` result, every series it holds,
-    with an empty summary and assessment; the arrays written."""
+    with the least summary a replay file holds (no events, nothing assessed) and an empty
+    assessment; the arrays written."""
     arrays = {fmt.MEASURED_X: flight.x, **replay.result_arrays(result), fmt.COMMAND_F: flight.f}
     fmt.write(
         out,
@@ -163,7 +164,13 @@ def write_result(out: Path, flight, config, result) -> dict[str, np.ndarray]:
         command=flight.command,
         command_topic=flight.command_topic,
         identity=flight.identity,
-        summary={},
+        summary={
+            "estimate": "smoothed",
+            "control_lost": None,
+            "events": [],
+            "capability_min": None,
+            "rho_hat_exact_min": None,
+        },
         assessment={},
         rho_units="1",
         config_text=config.text,
