@@ -419,3 +419,49 @@ def test_two_outputs_of_one_name_are_refused(args, option, results_files, tmp_pa
     line = one_line(quadcap([*args, "--quiet"], tmp_path), option)
     assert "written twice" in line, line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["px.yaml", "s.yaml"]
+
+
+SWALLOWING = """
+import os, signal, sys, time
+from quadcap import plotting
+
+plot_results = plotting.plot_results
+
+def swallowing(*args, **kw):
+    # As matplotlib's import of Axes3D under `except Exception` does when the signal lands in
+    # a compiled module's import (an ImportError raised from the KeyboardInterrupt).
+    try:
+        os.kill(os.getpid(), signal.SIGHUP)
+        time.sleep(5)
+    except KeyboardInterrupt as exc:
+        try:
+            raise ImportError("initialization failed") from exc
+        except Exception:
+            pass
+    return plot_results(*args, **kw)
+
+plotting.plot_results = swallowing
+from quadcap.cli import main
+sys.argv = ["quadcap", *sys.argv[1:]]
+main()
+"""
+
+
+@pytest.mark.parametrize("command", ["plot", "acai"])
+def test_an_interruption_a_library_swallowed_still_ends_the_command(command, results_files,
+                                                                     tmp_path):  # fmt: skip
+    """A signal whose KeyboardInterrupt a library caught was lost: plot went on and wrote its
+    figure (exit 0). It ends the command before anything is put in place, or at its end."""
+    shutil.copy(results_files["simulation"], tmp_path / "sim.h5")
+    if command == "acai":  # no output: the command's end acts on it
+        script = SWALLOWING.replace("from quadcap import plotting", "from quadcap import cli")
+        script = script.replace("plot_results = plotting.plot_results", "echo = cli.click.echo")
+        script = script.replace("return plot_results(*args, **kw)", "return echo(*args, **kw)")
+        script = script.replace("plotting.plot_results = swallowing", "cli.click.echo = swallowing")
+        args = ["acai", "paper", "--failures", "none"]
+    else:
+        script, args = SWALLOWING, ["plot", "sim.h5", "-o", "p.png"]
+    proc = subprocess.run([sys.executable, "-c", script, *args], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=BOUND)  # fmt: skip
+    assert proc.returncode == 130 and proc.stderr == "quadcap: interrupted\n", proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sim.h5"]

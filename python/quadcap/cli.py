@@ -100,6 +100,8 @@ class _Cli(click.Group):
                 click.echo(f"quadcap: error: {memory_error(exc)}", err=True)
                 sys.exit(1)
             raise
+        if interrupt.swallowed():  # a command without outputs (a commit acts on it itself)
+            interrupted()
         sys.stdout.flush()
         interrupt.ignore()  # done and flushed: the interpreter's shutdown is not interrupted
         sys.exit(result if isinstance(result, int) else 0)

@@ -39,7 +39,8 @@ MESSAGE = "quadcap: interrupted"  # on stderr
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 _finishing = False
 _committed: list[str] | None = None  # the files in place once the commit is over
-_held = {"depth": 0, "pending": False}
+# depth: `deferred` blocks open; pending: a signal held; received: a signal came at all.
+_held = {"depth": 0, "pending": False, "received": False}
 
 
 def _leave_committed() -> NoReturn:
@@ -53,6 +54,7 @@ def _leave_committed() -> NoReturn:
 def _on_signal(signum: int, frame: Any) -> None:
     if _committed is not None:
         _leave_committed()
+    _held["received"] = True
     if _finishing:  # renaming the outputs into place: acted on when that is done
         _held["pending"] = True
         return
@@ -88,7 +90,7 @@ def install() -> None:
     this)."""
     global _finishing, _committed
     _finishing, _committed = False, None
-    _held.update(depth=0, pending=False)
+    _held.update(depth=0, pending=False, received=False)
     for sig in SIGNALS:
         signal.signal(sig, _on_signal)
 
@@ -151,6 +153,16 @@ def finishing() -> None:
     unless `install` replaced the handlers)."""
     global _finishing
     _finishing = signal.getsignal(signal.SIGINT) is _on_signal
+    if _finishing and _held["received"]:  # an interruption a library swallowed: act on it now
+        _finishing = False
+        raise KeyboardInterrupt
+
+
+def swallowed() -> bool:
+    """Whether a signal came that has not ended the command: a library caught the
+    KeyboardInterrupt, or the ImportError "initialization failed" it becomes inside a compiled
+    module's import (matplotlib imports Axes3D under `except Exception` and warns)."""
+    return bool(_held["received"])
 
 
 def committed(paths: list[str]) -> None:
