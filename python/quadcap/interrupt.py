@@ -29,6 +29,7 @@ import os
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Callable, Iterator
 from typing import Any, NoReturn, TypeVar
 
@@ -93,6 +94,9 @@ def install() -> None:
     _held.update(depth=0, pending=False, received=False)
     for sig in SIGNALS:
         signal.signal(sig, _on_signal)
+    # matplotlib's warning when a signal broke its import of Axes3D (`swallowed`): the
+    # interruption is reported instead (quadcap draws nothing in 3-D).
+    warnings.filterwarnings("ignore", message="Unable to import Axes3D", category=UserWarning)
 
 
 def by_signal(exc: BaseException) -> bool:
