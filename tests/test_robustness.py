@@ -909,7 +909,9 @@ def copies(ulg: Path, count: int, folder: Path) -> tuple[Path, Path]:
 def test_a_concurrent_run_never_replaces_the_file_without_force(tmp_path):
     """Run A passes its up-front check and starts writing (its temporary appears), is frozen,
     run B writes the same -o; A, resumed, must keep B's file and say so in one line."""
-    (tmp_path / "s.yaml").write_text("airframe: {preset: paper}\nsim: {duration: 2}\n")
+    # 30 s of flight stream for a second or more: A, seen writing, is stopped before its commit
+    # (with 2 s a loaded machine let A finish between the look and the SIGSTOP)
+    (tmp_path / "s.yaml").write_text("airframe: {preset: paper}\nsim: {duration: 30}\n")
     args = ["simulate", "s.yaml", "-o", "same.h5", "--quiet"]
     a = subprocess.Popen(
         [*QUADCAP, *args, "--seed", "1"], cwd=tmp_path, stdout=subprocess.PIPE,
@@ -918,6 +920,7 @@ def test_a_concurrent_run_never_replaces_the_file_without_force(tmp_path):
     try:
         wait_for(lambda: temporaries(tmp_path) != [], "run A's temporary")
         a.send_signal(signal.SIGSTOP)
+        assert not (tmp_path / "same.h5").exists(), "A finished before it was stopped"
         b = quadcap([*args, "--seed", "2"], tmp_path)
         assert b.returncode == 0 and "wrote same.h5" in b.stdout, b.stderr
     finally:
