@@ -43,16 +43,19 @@ def write_yaml(tmp_path: Path):
     return write
 
 
-def loopback_cluster(distributed: Any) -> Any:
-    """A Dask LocalCluster (of the `distributed` module given) on 127.0.0.1: one in-process
-    worker of two threads, no dashboard (also for benchmarks/bench_epsilon.py)."""
+def loopback_cluster(distributed: Any, workers: int = 1) -> Any:
+    """A Dask LocalCluster (of the `distributed` module given) on 127.0.0.1: `workers`
+    in-process workers of two threads, no dashboard, and the scheduler's HTTP server on a free
+    port (by default it takes 8787 and warns when another process holds it; also for
+    benchmarks/bench_epsilon.py)."""
     return distributed.LocalCluster(
-        n_workers=1,
+        n_workers=workers,
         threads_per_worker=2,
         processes=False,
         host="127.0.0.1",
         protocol="tcp://",
         dashboard_address=None,
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
     )
 
 

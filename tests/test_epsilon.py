@@ -18,6 +18,7 @@ import pytest
 import reference_epsilon as ref
 import scipy.linalg
 from click.testing import CliRunner
+from conftest import loopback_cluster
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from quadcap import _core
@@ -427,9 +428,7 @@ def test_a_scheduler_without_workers_is_refused(paper_cfg):
     distributed = pytest.importorskip("distributed")
     from quadcap import cluster
 
-    with distributed.LocalCluster(
-        n_workers=0, processes=False, host="127.0.0.1", protocol="tcp://", dashboard_address=None
-    ) as empty:
+    with loopback_cluster(distributed, workers=0) as empty:
         with pytest.raises(ConfigError, match=r"^scheduler: .* has no workers"):
             cluster.connect(empty.scheduler_address, timeout=0.5)
         with pytest.raises(ConfigError, match=r"has no workers"):
