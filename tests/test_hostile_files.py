@@ -127,6 +127,10 @@ def _zero_rows(f: h5py.File) -> None:
         f.create_dataset(name, shape=(0, *shape[1:]), dtype=dtype)
 
 
+def _nan_time(f: h5py.File) -> None:
+    f["time"][5:9] = np.nan
+
+
 def _link(key: str, link: Any) -> Callable[[Path], None]:
     def change(f: h5py.File) -> None:
         del f[key]
@@ -150,6 +154,8 @@ DAMAGE: dict[str, tuple[str, Callable[[Path], None], str]] = {
     "replay-flipped-metadata": ("replay", _flip_metadata, "damaged"),
     "compound-time": ("simulation", _swap("time", _compound), "time"),
     "zero-rows": ("simulation", _edit(_zero_rows), "no rows"),
+    "nan-time": ("simulation", _edit(_nan_time), "time is not finite at row 5"),
+    "replay-nan-time": ("replay", _edit(_nan_time), "time is not finite at row 5"),
     "replay-zero-rows": ("replay", _edit(_zero_rows), "no rows"),
     "soft-link-loop": ("simulation", _link("truth/x", h5py.SoftLink("/truth/x")), "soft link"),
     "external-link": (

@@ -244,6 +244,9 @@ def read(
             arrays = {k: np.asarray(ds[()], dtype=float) for k, ds in datasets.items()}
         else:
             time, arrays = _read_envelope(f[hdf5.TIME], datasets, -(-n // envelope))
+        bad = np.flatnonzero(~np.isfinite(time))
+        if bad.size:  # the writers' clock is finite; a figure's axis cannot span a NaN
+            raise hdf5.DamagedFile(f"{hdf5.TIME} is not finite at row {bad[0]}")
         summary = _summary(f, summary_types, SUMMARY_REQUIRED.get(hdf5.text_attr(f, hdf5.KIND), ()))
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         assessment = dict(f["assessment"].attrs)
