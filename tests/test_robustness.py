@@ -978,6 +978,25 @@ def test_a_file_size_limit_in_replay(workers, flight_log, tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["events.csv"]  # the table of errors
 
 
+PX4_EXPORT = Path(__file__).resolve().parents[1].parent / "shared/data/px4-quadx-rotor-faults"
+
+
+@pytest.mark.parametrize("log", ["synthetic-ulg", "px4-export"])
+def test_no_byte_can_be_written_in_replay(log, flight_log, tmp_path):
+    """A file-size limit of one byte: not even HDF5's superblock reaches the file, and HDF5
+    reads back space it allocated for the string labels. It was handed the reader's stale
+    buffer, and freed the garbage in it (SIGSEGV in the real ulog2csv export's replay)."""
+    if log == "synthetic-ulg":
+        args = [str(flight_log[0]), "--config", str(flight_log[0].parent / "px.yaml")]
+    elif PX4_EXPORT.is_dir():
+        args = [str(PX4_EXPORT), "--config", "px4-quadx"]
+    else:
+        pytest.skip(f"no {PX4_EXPORT}")
+    proc = quadcap(["replay", *args, "-o", "r.h5"], tmp_path, preexec_fn=limited(fsize=1))
+    one_line(proc, 1, "r.h5: File too large")
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.fixture
 def small_disk(tmp_path):
     """A 1 MiB tmpfs (root only, where mounting is allowed): a full disk, ENOSPC."""

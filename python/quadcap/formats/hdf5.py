@@ -284,6 +284,16 @@ class _Guarded(io.FileIO):
             self.error = exc
         return len(view)
 
+    def readinto(self, buffer: Any) -> int:
+        """Reads as HDF5's own POSIX driver does: zeros beyond the end of the file. HDF5 reads
+        back space it allocated but has not written (the old contents of a string dataset it
+        converts); after a failed write that space is not in the file, and h5py's driver would
+        leave the rest of HDF5's buffer as it was, so HDF5 freed garbage pointers (SIGSEGV)."""
+        view = memoryview(buffer).cast("B")
+        done = super().readinto(view) or 0
+        view[done:] = bytes(len(view) - done)
+        return len(view)
+
     def truncate(self, size: int | None = None) -> int:
         try:
             return super().truncate(size)
