@@ -330,6 +330,26 @@ def test_a_pipe_given_as_a_log_is_refused_not_read(results_files, tmp_path):
     assert "not a regular file" in line
 
 
+@pytest.mark.parametrize(
+    "args, name",
+    [
+        (["acai", "c.yaml"], "c.yaml"),  # a pipe: opening it waits for a writer
+        (["acai", "/dev/urandom"], "/dev/urandom"),  # a device: reading it never ends
+        (["simulate", "c.yaml", "-o", "o.h5"], "c.yaml"),
+        (["plot", "p.h5"], "p.h5"),
+        (["report", "p.h5"], "p.h5"),
+        (["export", "p.h5", "--csv", "out"], "p.h5"),
+    ],
+    ids=["acai-pipe", "acai-device", "simulate-pipe", "plot-pipe", "report-pipe", "export-pipe"],
+)
+def test_a_config_or_results_file_that_is_not_a_file_is_refused_not_read(args, name, tmp_path):
+    os.mkfifo(tmp_path / "c.yaml")
+    os.mkfifo(tmp_path / "p.h5")
+    line = one_line(quadcap(args, tmp_path), name)
+    assert "not a regular file" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml", "p.h5"]
+
+
 def test_an_empty_folder_as_a_log_is_a_short_line(results_files, tmp_path):
     (tmp_path / "empty").mkdir()
     config = str(results_files["log"].parent / "px.yaml")

@@ -421,7 +421,10 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     try:
         if path.is_dir():
             raise ConfigError(f"{path}: is a directory, expected a YAML config file")
-        raw = path.read_bytes()[: MAX_CONFIG_BYTES + 1]
+        if path.exists() and not path.is_file():  # a pipe blocks the read, a device never ends
+            raise ConfigError(f"{path}: not a regular file, expected a YAML config file")
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_CONFIG_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
     if len(raw) > MAX_CONFIG_BYTES:

@@ -477,6 +477,8 @@ def open_results(path: str | Path, kinds: Sequence[str], option: str) -> Iterato
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{option}: {path}: is a directory, expected a results file")
+    if path.exists() and not path.is_file():  # HDF5 would wait on a pipe for a writer
+        raise ConfigError(f"{option}: {path}: not a regular file, expected a results file")
     try:
         f = h5py.File(path, "r")
     except (OSError, ValueError) as exc:
