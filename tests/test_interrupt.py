@@ -234,6 +234,9 @@ def test_a_signal_the_command_held_while_forking_stays_the_commands():
     finally:
         for sig, handler in saved.items():
             signal.signal(sig, handler)
+        # The signal this test raised is not a later test's: a library call under handlers an
+        # earlier in-process CLI run left would act on it at its commit (interrupt.finishing).
+        interrupt._held.update(depth=0, pending=False, received=False)
 
 
 def test_the_early_handler_says_what_interrupt_says():
