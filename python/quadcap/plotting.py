@@ -106,6 +106,11 @@ _EVENTS: tuple[tuple[str, str, Any, str], ...] = (
 )
 
 
+def _style(base: dict[str, Any], **changes: Any) -> dict[str, Any]:
+    """A line style with some of its properties changed."""
+    return base | changes
+
+
 def _event_handles(summary: dict[str, Any]) -> list[Any]:
     from matplotlib.lines import Line2D
 
@@ -215,8 +220,8 @@ def _draw_assessment(fig: Any, run: _Run) -> None:
     # the legend's lines look like the traces.
     rotors: list[Any] = [
         (
-            Line2D([], [], **(_TRUTH | {"color": colors[i % len(colors)]})),
-            Line2D([], [], **(_ESTIMATE | {"color": colors[i % len(colors)], "linewidth": 0.9})),
+            Line2D([], [], **_style(_TRUTH, color=colors[i % len(colors)])),
+            Line2D([], [], **_style(_ESTIMATE, color=colors[i % len(colors)], linewidth=0.9)),
         )
         for i in range(run.k.shape[1])
     ]
