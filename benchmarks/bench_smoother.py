@@ -64,7 +64,11 @@ def main() -> None:
     ref.qd = np.concatenate([np.zeros(4), q, r_d])
     xs = np.hstack([ref_run["x_hat"], ref_run["d_hat"]])
     u_c = f @ ref.bf.T
-    numpy_step = best_of(lambda: rts(ref, xs, ref_run["cov"], u_c, flight.dt), args.repeats)[0] / n
+    drift = ref_run["drift"]
+    numpy_step = (
+        best_of(lambda: rts(ref, xs, ref_run["cov"], u_c, flight.dt, None, drift), args.repeats)[0]
+        / n
+    )
     stage_step = (smoothed[0] - causal[0]) / steps  # backward pass and smoothed assessment
 
     print(f"log: {args.minutes:g} min, {steps} clock steps at {1 / flight.dt:.0f} Hz")

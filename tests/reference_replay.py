@@ -38,8 +38,11 @@ def walk_covariances(ref: Reference, r_d: np.ndarray, walk: np.ndarray) -> np.nd
     return np.einsum("ij,nj,kj->nik", root, walk, root)
 
 
-def predict(ref: Reference, xa, p, u_c, dt, q_d=None):
-    """The EKF prior, with the fault walk's covariance q_d instead of diag(R_d) if given."""
+def predict(ref: Reference, xa, p, u_c, dt, q_d=None, drift=None):
+    """The EKF prior, with the fault walk's covariance q_d instead of diag(R_d) if given, from
+    d + drift (a known change of d at the start of the step) if given."""
+    if drift is not None:
+        xa = np.concatenate([xa[:8], xa[8:] + drift])
     x_p, p_p = ref.ekf_predict(xa, p, u_c, dt)
     if q_d is not None:
         p_p = p_p.copy()
@@ -47,14 +50,26 @@ def predict(ref: Reference, xa, p, u_c, dt, q_d=None):
     return x_p, p_p
 
 
-def rts(ref: Reference, xs: np.ndarray, ps: np.ndarray, u_c: np.ndarray, dt: float, q_d=None):
+def rts(
+    ref: Reference,
+    xs: np.ndarray,
+    ps: np.ndarray,
+    u_c: np.ndarray,
+    dt: float,
+    q_d=None,
+    drift=None,
+):
     """Smoothed means and covariances from the filter's posteriors xs (N x 12), ps (N x 12 x
     12) and the commands u_c (N x 4, row i held from t_i); q_d: the fault walk's covariance of
-    each step (N x 4 x 4), or None (diag(R_d))."""
+    each step (N x 4 x 4), or None (diag(R_d)); drift: each step's known change of d (N x 4),
+    or None."""
     xs, ps = xs.copy(), ps.copy()
+    zero = np.zeros(4)
     for i in range(len(xs) - 2, -1, -1):
-        x_p, p_p = predict(ref, xs[i], ps[i], u_c[i], dt, None if q_d is None else q_d[i])
-        f = transition(ref, xs[i], u_c[i], dt)
+        shift = zero if drift is None else drift[i]
+        q = None if q_d is None else q_d[i]
+        x_p, p_p = predict(ref, xs[i], ps[i], u_c[i], dt, q, shift)
+        f = transition(ref, np.concatenate([xs[i, :8], xs[i, 8:] + shift]), u_c[i], dt)
         c = ps[i] @ f.T @ np.linalg.inv(p_p)
         xs[i] = xs[i] + c @ (xs[i + 1] - x_p)
         p = ps[i] + c @ (ps[i + 1] - p_p) @ c.T
@@ -91,10 +106,12 @@ def replay_reference(
     reference: np.ndarray | None = None,
     smooth: bool = False,
     walk: np.ndarray | None = None,
+    follow_commands: bool = True,
 ) -> dict[str, np.ndarray]:
     """The causal series by KEYS, the innovations and their variances, the filter's posterior
-    covariances `cov`; with `smooth`, the same KEYS with the suffix `_smooth`; walk: per-rotor
-    factors on the fault walk (N x m), as run_replay's."""
+    covariances `cov`, each step's known change of d `drift`; with `smooth`, the same KEYS with
+    the suffix `_smooth`; walk: per-rotor factors on the fault walk (N x m), follow_commands:
+    d moves by B_f diag(1 - k_hat_i) (f_c,i - f_c,i-1) at t_i, as run_replay's."""
     ref = Reference(plan.config.airframe, plan, margin)
     q, r_d = per_step_tuning(plan.config, dt)
     ref.qd = np.concatenate([np.zeros(4), q, r_d])
@@ -119,13 +136,17 @@ def replay_reference(
     innovation = np.full((n, 8), np.nan)
     variance = np.full((n, 8), np.nan)
     covs = []
+    drift = np.zeros((n, 4))
     for i in range(n):
         for key, v in zip(KEYS, (xa[:8], xa[8:], k_hat, std, cap, rho_fit, rho_exact), strict=True):
             rec[key].append(np.copy(v))
         covs.append(p)
         if i + 1 == n:
             break
-        xa, p = predict(ref, xa, p, ref.bf @ thrust[i], dt, None if q_d is None else q_d[i])
+        if follow_commands and i > 0:
+            drift[i] = ref.bf @ ((1.0 - k_hat) * (thrust[i] - thrust[i - 1]))
+        q = None if q_d is None else q_d[i]
+        xa, p = predict(ref, xa, p, ref.bf @ thrust[i], dt, q, drift[i])
         innovation[i + 1] = measured[i + 1] - xa[:8]
         variance[i + 1] = np.diag(p)[:8] + ref.r
         xa, p = ref.ekf_update(xa, p, measured[i + 1])
@@ -134,11 +155,11 @@ def replay_reference(
         cap, rho_fit, rho_exact = assess(xa, k_hat, i + 1)
     out = {k: np.array(v) for k, v in rec.items()}
     out["innovation"], out["innovation_variance"] = innovation, variance
-    out["cov"] = np.array(covs)
+    out["cov"], out["drift"] = np.array(covs), drift
     if not smooth:
         return out
     u_c = thrust @ ref.bf.T
-    xs, ps = rts(ref, np.hstack([out["x_hat"], out["d_hat"]]), out["cov"], u_c, dt, q_d)
+    xs, ps = rts(ref, np.hstack([out["x_hat"], out["d_hat"]]), out["cov"], u_c, dt, q_d, drift)
     smoothed: dict[str, list] = {k: [] for k in KEYS}
     k_hat = np.ones(ref.m)
     for i in range(n):

@@ -103,6 +103,25 @@ def test_smoother_matches_numpy_port(short_quad):
     assert causal.capability_smooth.shape == (0,)
 
 
+def test_walk_alone_matches_numpy_port(short_quad):
+    """follow_commands off: d is the paper's random walk alone, against the port without the
+    drift (on, the default, the test above: d also moves by B_f diag(1 - k_hat) (f_c,i -
+    f_c,i-1) at each step; what that buys is in test_validation, the loss-r1 causal level)."""
+    config, flight, acai = short_quad
+    p = plan(config)
+    spec = replay.build_spec(p, flight.dt)
+    spec.follow_commands = False
+    result = _core.run_replay(spec, flight.x, flight.f)
+    ref = replay_reference(
+        p, flight.x, flight.f, flight.dt, acai, smooth=True, follow_commands=False
+    )
+    assert not ref["drift"].any()
+    for key, field in {**CPP_FIELDS, **SMOOTH_FIELDS}.items():
+        close(getattr(result, field), ref[key], 1e-9, field)
+    following = replay_reference(p, flight.x, flight.f, flight.dt, acai)
+    assert np.abs(following["drift"]).max() > 1e-3  # the default moved d
+
+
 def test_per_rotor_walk_matches_numpy_port(short_quad):
     """run_replay's `walk`: per-rotor factors on the fault walk, random in [1e-4, 1] and held
     in blocks, against the port's R_d^1/2 G diag(s) G^T R_d^1/2 (scipy's sqrtm for

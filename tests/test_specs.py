@@ -100,7 +100,8 @@ def test_per_step_tuning_is_one_rule(paper, tuning):
 def test_replay_of_the_simulated_measurements_repeats_the_simulation(hexa_plan):
     """The replay's causal pass, given the simulation's own measurements, commands and reference,
     computes the simulation's estimate, k_hat, rho_hat and P bit for bit: one FaultAssessment
-    built from one AssessmentSettings."""
+    built from one AssessmentSettings (with d the paper's random walk, as the simulation has
+    it: follow_commands off)."""
     p = hexa_plan
     c = p.config
     run = simulate(p, seed=3)
@@ -110,7 +111,7 @@ def test_replay_of_the_simulated_measurements_repeats_the_simulation(hexa_plan):
     reference = np.zeros((len(x), 8))
     reference[:, 2], reference[:, 3] = c.controller.psi_ref, c.controller.h_ref
     spec = replay_spec(p, c.sim.dt)
-    spec.smooth = False
+    spec.smooth, spec.follow_commands = False, False
     replayed = _core.run_replay(spec, measured, np.asarray(r.f_c), reference)
     for name in ("x_hat", "d_hat", "k_hat", "capability", "rho_fit", "rho_exact"):
         assert np.array_equal(getattr(replayed, name), getattr(r, name), equal_nan=True), name

@@ -1,10 +1,6 @@
 """The diagnosis against known truth (benchmarks/validate_logs.py prints the same rows): the
 synthetic cases of realistic_log.py and the seven labelled RflyMAD logs, scored by
-log_metrics.py, and the synthetic logs against the real log they imitate.
-
-A goal the code does not meet yet is an xfail(strict=True) whose reason gives the measured
-figure: when the diagnosis meets it, the test passes unexpectedly and fails, and the mark
-goes."""
+log_metrics.py, and the synthetic logs against the real log they imitate."""
 
 from __future__ import annotations
 
@@ -93,19 +89,11 @@ def test_synthetic_hover_measures_like_the_real_log(tmp_path):
 
 # ---------------------------------------------------------------- synthetic cases
 
-# Measured with the per-rotor walk of the second smoothed pass (docs/method.md §9.5).
-XFAIL = {
-    ("loss-r1", "causal"): "level +0.14 (event health 0.14 for k = 0; goal within 0.1)",
-}
-
 
 def _case_params():
     for case in rl.CASES:
         for estimate in ESTIMATES:
             marks = [pytest.mark.slow] if case.slow else []
-            reason = XFAIL.get((case.name, estimate))
-            if reason:
-                marks.append(pytest.mark.xfail(strict=True, reason=reason))
             yield pytest.param(case.name, estimate, marks=marks, id=f"{case.name}-{estimate}")
 
 

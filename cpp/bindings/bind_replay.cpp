@@ -18,6 +18,9 @@ void bind_replay(py::module_& m) {
         .def_readwrite("assessment", &ReplaySpec::assessment)
         .def_readwrite("smooth", &ReplaySpec::smooth,
                        "Also the fixed-interval smoothed estimate (False: those series are empty)")
+        .def_readwrite("follow_commands", &ReplaySpec::follow_commands,
+                       "d moves with the commands at the estimated health (False: the paper's "
+                       "random walk alone)")
         .def("validate", &ReplaySpec::validate);
     py::class_<ReplayResult>(m, "ReplayResult")
         .def_readonly("x_hat", &ReplayResult::x_hat)

@@ -183,13 +183,13 @@ void FaultAssessment::reset(const State& x0) {
 }
 
 bool FaultAssessment::filter(const RotorVector& f_c, const Measurement& y) {
-    return filter(f_c, y, ekf_.fault_walk());
+    return filter(f_c, y, ekf_.fault_walk(), Control::Zero());
 }
 
 bool FaultAssessment::filter(const RotorVector& f_c, const Measurement& y,
-                             const Eigen::Matrix4d& q_d) {
+                             const Eigen::Matrix4d& q_d, const Control& drift) {
     const Control u_c = bf_ * f_c;
-    ekf_.predict(u_c, q_d);
+    ekf_.predict(u_c, q_d, drift);
     ekf_.update(y);
     return ekf_.estimate().allFinite();
 }

@@ -51,14 +51,14 @@ std::array<double, kJacobianNonzeros> jacobian_entries(const RigidBody& body, co
 
 void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Control& u_c,
                      Augmented& x_prior, Covariance& p_prior) const {
-    prior(x_in, p_in, u_c, fault_walk(), x_prior, p_prior);
+    prior(x_in, p_in, u_c, fault_walk(), Control::Zero(), x_prior, p_prior);
 }
 
 void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Control& u_c,
-                     const Eigen::Matrix4d& q_d, Augmented& x_prior, Covariance& p_prior,
-                     Covariance* fp) const {
+                     const Eigen::Matrix4d& q_d, const Control& drift, Augmented& x_prior,
+                     Covariance& p_prior, Covariance* fp) const {
     const State x = x_in.head<8>();
-    const Control u = u_c - x_in.tail<4>();  // u = u_c - d (paper eq. 13)
+    const Control u = u_c - (x_in.tail<4>() + drift);  // u = u_c - d (paper eq. 13)
     const std::array<double, kJacobianNonzeros> g = jacobian_entries(body_, x, u);
 
     // F P F^T = M + dt M G^T with M = P + dt G P, and G P = (P G^T)^T as P is symmetric; the
@@ -76,12 +76,13 @@ void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Contro
     const State dx = state_derivative(body_, x, u);
     x_prior = x_in;
     x_prior.head<8>() += dt_ * dx;
+    x_prior.tail<4>() += drift;
 }
 
 void FaultEkf::predict(const Control& u_c) { prior(x_, p_, u_c, x_, p_); }
 
-void FaultEkf::predict(const Control& u_c, const Eigen::Matrix4d& q_d) {
-    prior(x_, p_, u_c, q_d, x_, p_);
+void FaultEkf::predict(const Control& u_c, const Eigen::Matrix4d& q_d, const Control& drift) {
+    prior(x_, p_, u_c, q_d, drift, x_, p_);
 }
 
 void FaultEkf::update(const Measurement& y) {

@@ -123,10 +123,14 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
         if (i + 1 == n) break;
         f_c = thrust.row(i).transpose();
         const Eigen::Matrix4d q_d = walk.rows() ? rotor_walk(walk.row(i).transpose()) : tuned;
+        Control drift = Control::Zero();
+        if (spec.follow_commands && i > 0)
+            drift.noalias() = bf * (RotorVector::Ones(m) - assessment.rotor_health())
+                                       .cwiseProduct(f_c - thrust.row(i - 1).transpose());
         if (spec.smooth)
             records.push_back({assessment.estimate(), assessment.filter_model().covariance(),
-                               bf * f_c, q_d});
-        if (!assessment.filter(f_c, measured.row(i + 1).transpose(), q_d)) {
+                               bf * f_c, q_d, drift});
+        if (!assessment.filter(f_c, measured.row(i + 1).transpose(), q_d, drift)) {
             out.failure_time = static_cast<double>(i + 1) * spec.dt;
             rows = i + 1;
             break;

@@ -33,7 +33,7 @@ std::vector<SmoothedStep> smooth(const FaultEkf& model, const std::vector<Filter
         if (((n - 2 - i) & 1023) == 1023) cancel::check();
         const FilterRecord& r = records[static_cast<std::size_t>(i)];
         // C = P_i|i F^T P_p^-1 = (F P_i|i)^T P_p^-1; F P_i|i comes with the prior.
-        model.prior(r.estimate, r.covariance, r.command, r.fault_walk, x_prior, p_prior, &fp);
+        model.prior(r.estimate, r.covariance, r.command, r.fault_walk, r.drift, x_prior, p_prior, &fp);
         const Eigen::LLT<Covariance> llt(p_prior);
         gain = fp.transpose();
         solve_from_right(llt.matrixLLT(), gain);

@@ -697,6 +697,14 @@ class ReplaySpec:
     def dt(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
+    def follow_commands(self) -> bool:
+        """
+        d moves with the commands at the estimated health (False: the paper's random walk alone)
+        """
+    @follow_commands.setter
+    def follow_commands(self, arg0: bool) -> None:
+        ...
+    @property
     def smooth(self) -> bool:
         """
         Also the fixed-interval smoothed estimate (False: those series are empty)

@@ -130,6 +130,9 @@ def _core_arrays(
     key and the time (s from the stretch's start) at which the estimate failed, or NaN."""
     spec = build_spec(p, flight.dt)
     spec.smooth = smooth
+    # A given walk carries the commands' change inside events itself (diagnosis.change_walk)
+    # and is all but closed elsewhere, where a drift at the filter's own k would go uncorrected.
+    spec.follow_commands = walk is None
     part = None if walk is None else np.ascontiguousarray(walk[rows])
     result = interrupt.call(
         _core.run_replay, spec, flight.x[rows], f[rows], flight.reference[rows], part

@@ -108,8 +108,10 @@ public:
     // EKF prior with the clipped command f_c held over the step, posterior from y; false when
     // the estimate is no longer finite.
     bool filter(const RotorVector& f_c, const Measurement& y);
-    // The same with the fault walk's per-step covariance q_d instead of the tuning's.
-    bool filter(const RotorVector& f_c, const Measurement& y, const Eigen::Matrix4d& q_d);
+    // The same with the fault walk's per-step covariance q_d instead of the tuning's and a known
+    // change of d at the start of the step (FaultEkf::predict).
+    bool filter(const RotorVector& f_c, const Measurement& y, const Eigen::Matrix4d& q_d,
+                const Control& drift);
     // k_hat from d_hat and the command of the step just filtered.
     void estimate_health(const RotorVector& f_c);
     // k_hat from a given fault vector (a smoothed one) with its covariance, and command, as

@@ -19,6 +19,9 @@ struct ReplaySpec {
     double dt = 0.02;               // s, the log clock's period (the EKF's step)
     AssessmentSettings assessment;  // its tuning per step of dt
     bool smooth = true;  // false: no backward pass (the smoothed series are then empty)
+    // d follows the commands at the estimated health (run_replay); false: d is the paper's
+    // random walk alone.
+    bool follow_commands = true;
 
     int rotors() const { return actuation.rotors(); }
     void validate() const;  // std::invalid_argument naming the field
@@ -56,6 +59,10 @@ struct ReplayResult {
 // the step's walk covariance is R_d^1/2 G diag(s) G^T R_d^1/2, which is diag(R_d) for s = 1;
 // for the packaged R_d rule (a thrust walk q per rotor through diag(B_f B_f^T)) and a
 // symmetric airframe, rotor j alone walks along its own column: q b_j b_j^T.
+// With spec.follow_commands, a rotor's health, not its lost thrust, is what persists from one
+// step to the next: when the commands change at t_i (i >= 1), d moves by the change at the
+// estimated health, B_f diag(1 - k_hat_i) (f_c,i - f_c,i-1), before the walk (a known input of
+// the prior, which the smoother's priors repeat; docs/method.md §9.5).
 ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& measured,
                         const Eigen::Ref<const Series>& thrust,
                         const Eigen::Ref<const Series>& reference = Series(0, 8),

@@ -16,6 +16,7 @@ struct FilterRecord {
     Covariance covariance = Covariance::Zero();  // its covariance P_i|i
     Control command = Control::Zero();           // u_c = B_f f_c held from t_i to t_i+1
     Eigen::Matrix4d fault_walk = Eigen::Matrix4d::Zero();  // q_d from t_i to t_i+1 (predict)
+    Control drift = Control::Zero();  // the known change of d at t_i (predict)
 };
 
 // What the assessment at the smoothed estimate takes of each step: X_i|N and the d block of
