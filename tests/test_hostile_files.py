@@ -447,6 +447,36 @@ def test_two_outputs_of_one_name_are_refused(args, option, results_files, tmp_pa
     assert sorted(p.name for p in tmp_path.iterdir()) == ["px.yaml", "s.yaml"]
 
 
+@pytest.mark.parametrize(
+    "args, name",
+    [
+        (["report", "in.h5", "-o", "in.h5"], "in.h5"),
+        (["simulate", "s.yaml", "-o", "s.yaml", "--quiet"], "s.yaml"),
+        (["replay", "l.ulg", "--config", "px.yaml", "-o", "l.ulg", "--quiet"], "l.ulg"),
+        (["replay", "l.ulg", "--config", "px.yaml", "-o", "px.yaml", "--quiet"], "px.yaml"),
+    ],
+    ids=["report-results", "simulate-config", "replay-log", "replay-config"],
+)
+def test_an_output_never_replaces_an_input_even_forced(args, name, results_files, tmp_path):
+    """With --force the output replaced the file the command had read: a results file by its
+    own page, a flight log by its replay."""
+    (tmp_path / "s.yaml").write_text("airframe: {preset: paper}\nsim: {duration: 0.1}\n")
+    shutil.copy(results_files["log"].parent / "px.yaml", tmp_path / "px.yaml")
+    shutil.copy(results_files["log"], tmp_path / "l.ulg")
+    shutil.copy(results_files["simulation"], tmp_path / "in.h5")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    line = one_line(quadcap([*args, "--force"], tmp_path), name)
+    assert "is an input of this command" in line and "--force" in line, line
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+def test_an_output_name_ending_in_a_slash_is_not_a_file(tmp_path):
+    """`-o new/` (a folder that does not exist) wrote a results file named new."""
+    (tmp_path / "s.yaml").write_text("airframe: {preset: paper}\nsim: {duration: 0.1}\n")
+    one_line(quadcap(["simulate", "s.yaml", "-o", "new/", "--quiet"], tmp_path), "new/")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
+
+
 SWALLOWING = """
 import os, signal, sys, time
 from quadcap import plotting

@@ -33,7 +33,7 @@ from quadcap.config import (
     named_config,
     reference_document,
 )
-from quadcap.schema import SEED_LIMIT, ConfigError, draw_seed
+from quadcap.schema import SEED_LIMIT, ConfigError, draw_seed, forget_inputs
 
 DEFAULT_CONFIG = "paper"
 FAILURES = ("none", "single", "double")
@@ -60,6 +60,7 @@ class _Command(click.Command):
 
     def invoke(self, ctx: click.Context) -> Any:
         _outputs.clear()
+        forget_inputs()
         try:
             return super().invoke(ctx)
         except ConfigError as exc:
@@ -139,7 +140,7 @@ def output_path(output: str | None, default: str, force: bool, option: str = "-o
     its folder must exist, and an existing file is replaced only with --force."""
     from quadcap.formats.hdf5 import check_output
 
-    path = check_output(Path(output) if output else Path.cwd() / default, option, force)
+    path = check_output(output or Path.cwd() / default, option, force)  # as typed: a/ is no file
     return claimed(path, option)
 
 

@@ -30,7 +30,7 @@ from quadcap.flightlog import FlightLog
 from quadcap.formats import replay as replay_format
 from quadcap.formats.hdf5 import check_name, check_output, staged, together
 from quadcap.scenario import assessment_attrs, plan
-from quadcap.schema import ConfigError, check_number
+from quadcap.schema import ConfigError, check_number, reads
 from quadcap.specs import Plan, actuation, assessment_settings, per_step_tuning
 
 # ---------------------------------------------------------------- summaries
@@ -437,6 +437,8 @@ def expand_logs(paths: list[str]) -> list[Path]:
         path = Path(name)
         ulgs = sorted(path.glob("*.ulg")) if path.is_dir() else []
         logs.extend(ulgs if ulgs else [path])
+    for path in logs:
+        reads(path)
     return logs
 
 

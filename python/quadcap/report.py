@@ -41,7 +41,7 @@ from quadcap.formats import hdf5
 from quadcap.formats import replay as replay_format
 from quadcap.formats import simulation as sim
 from quadcap.replay import intervals
-from quadcap.schema import ConfigError
+from quadcap.schema import ConfigError, reads
 
 KINDS = (sim.KIND, replay_format.KIND, epsilon_format.KIND, fit_format.KIND)
 SPANS = 1000  # envelope spans per trace: about the pixel columns of a panel at 1366 px
@@ -81,6 +81,8 @@ def expand_results(results: Sequence[str | Path]) -> list[Path]:
             files += found
         else:
             files.append(path)
+    for path in files:
+        reads(path)
     return files
 
 

@@ -414,6 +414,26 @@ def reference(tables: Sequence[tuple[str, Table]]) -> str:
 # ---------------------------------------------------------------- YAML files
 
 
+# The files the command running reads, by real path: no output may replace one, even forced.
+_inputs: set[str] = set()
+
+
+def reads(path: str | Path) -> None:
+    """Records `path` as an input of the command running (formats.hdf5.check_output refuses
+    it as an output, forced or not: a report of run.h5 written to run.h5 would replace the
+    file it reads)."""
+    _inputs.add(os.path.realpath(path))
+
+
+def is_input(path: str | Path) -> bool:
+    return os.path.realpath(path) in _inputs
+
+
+def forget_inputs() -> None:
+    """A new command starts (the CLI's, in a process that may have run others)."""
+    _inputs.clear()
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """The mapping at the top of a YAML file, or ConfigError naming the file (and the line of a
     syntax error). Aliases are refused: expanding nested ones can take exponential time."""
@@ -425,6 +445,7 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
             raise ConfigError(f"{path}: not a regular file, expected a YAML config file")
         with path.open("rb") as fh:
             raw = fh.read(MAX_CONFIG_BYTES + 1)
+        reads(path)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
     if len(raw) > MAX_CONFIG_BYTES:

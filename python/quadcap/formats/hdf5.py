@@ -30,7 +30,7 @@ import h5py
 import numpy as np
 
 from quadcap import interrupt
-from quadcap.schema import ConfigError, describe, package_version
+from quadcap.schema import ConfigError, describe, is_input, package_version, reads
 
 KIND = "kind"
 TIME = "time"
@@ -86,8 +86,15 @@ def check_output(path: str | Path, option: str, force: bool = False) -> Path:
     gave it): its folder exists and is writable, it is not a folder, and it does not exist unless
     `force`. Called before any computation; without `force` the commit (`atomic_path`,
     `together`) refuses a file of that name that appeared since."""
+    if isinstance(path, str) and path.endswith(os.sep) and not os.path.isdir(path):
+        raise ConfigError(f"{option}: {shown(path)} ends in {os.sep}, expected a file name")
     path = check_name(path, option)
     folder = path.parent if str(path.parent) else Path(".")
+    if is_input(path):
+        raise ConfigError(
+            f"{option}: {shown(path)} is an input of this command; an output "
+            "cannot replace it, not even with `force`"
+        )
     if path.is_dir():
         raise ConfigError(f"{option}: {shown(path)} is a directory, expected a file name")
     if not folder.is_dir():
@@ -479,6 +486,7 @@ def open_results(path: str | Path, kinds: Sequence[str], option: str) -> Iterato
         raise ConfigError(f"{option}: {path}: is a directory, expected a results file")
     if path.exists() and not path.is_file():  # HDF5 would wait on a pipe for a writer
         raise ConfigError(f"{option}: {path}: not a regular file, expected a results file")
+    reads(path)
     try:
         f = h5py.File(path, "r")
     except (OSError, ValueError) as exc:
