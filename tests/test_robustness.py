@@ -1066,6 +1066,30 @@ def test_the_enumeration_guard_sees_the_memory_limit(tmp_path):
     one_line(proc, 2, "--steps")
 
 
+LIMITED_START = """
+import os, resource, sys
+size = int(open("/proc/self/statm").read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+resource.setrlimit(resource.RLIMIT_AS, (size + int(sys.argv[1]),) * 2)
+sys.argv = ["quadcap", *sys.argv[2:]]
+from quadcap.__main__ import run
+run()
+"""
+
+
+@pytest.mark.parametrize("margin", [2_000_000, 15_000_000], ids=["2MB", "15MB"])
+def test_memory_for_the_libraries_themselves_is_one_line(margin, tmp_path):
+    """The address space of the starting interpreter plus a few MB: the command line's own
+    imports (a MemoryError) or a compiled library the loader cannot map (NumPy's or h5py's
+    ImportError, "failed to map segment") ended in a traceback."""
+    proc = subprocess.run(
+        [sys.executable, "-c", LIMITED_START, str(margin), "fit-rho", "hexa-ppnnpn", "--samples",
+         "30", "--steps", "3", "-o", "f.h5", "--quiet"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=LIMIT_BOUND,
+    )  # fmt: skip
+    one_line(proc, 1, "out of memory")
+    assert list(tmp_path.iterdir()) == []
+
+
 # ---- signals after the commit point, and hang-ups
 
 

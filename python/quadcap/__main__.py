@@ -43,10 +43,27 @@ def run() -> None:
             interrupt.leave()
         raise
     except BaseException as exc:  # during the import: the command line reports the rest itself
+        if _out_of_memory(exc):
+            os.write(2, b"quadcap: error: out of memory (loading the program's libraries)\n")
+            os._exit(1)  # nothing is written yet; the interpreter's shutdown may need memory too
         if not interrupt.by_signal(exc):
             raise
         print(interrupt.MESSAGE, file=sys.stderr)
         interrupt.leave()
+
+
+def _out_of_memory(exc: BaseException) -> bool:
+    """A MemoryError of an import (the command line's own, or a command's lazy one the command
+    line did not take: a compiled library the loader could not map under a memory limit is an
+    ImportError, NumPy's wraps the loader's message)."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        if isinstance(seen, MemoryError) or (
+            isinstance(seen, ImportError) and "failed to map segment" in str(seen)
+        ):
+            return True
+        seen = seen.__cause__ or seen.__context__
+    return False
 
 
 if __name__ == "__main__":
