@@ -505,7 +505,8 @@ def cases() -> list[Case]:
     add(Case("fit-steps-hexa-20", (*fit, "hexa-pnpnpn", "--steps", "20"), "--steps"))
     for value in ("0", "-1", "nan", "inf", "1e9"):
         add(Case(f"fit-horizon-{value}", (*fit, "--horizon", value), "--horizon"))
-    for lo, hi in (("1", "0"), ("-1", "2"), ("0.5", "0.5"), ("nan", "1")):
+    for lo, hi in (("1", "0"), ("-1", "2"), ("0.5", "0.5"), ("nan", "1"), ("0", "5e-324"),
+                   ("0.3", "0.3000000000000001")):  # fmt: skip
         add(Case(f"k-range-{lo}-{hi}", (*fit, "--k-range", lo, hi), "--k-range"))
     add(Case("folds-1", (*fit, "--folds", "1"), "--folds"))
     add(Case("folds-1000", (*fit, "--folds", "1000"), "--folds"))

@@ -62,6 +62,7 @@ PAPER_EXPONENTIAL = (-1.304, -9.793, 1.161, 0.9444)
 MAX_GRID_LEVELS = 9
 MAX_GRID_NODES = 10_000
 MAX_SAMPLES = 1_000_000  # damage cases of one fit (each curve fit and fold sees them all)
+MIN_K_WIDTH = 1e-6  # of the health box: far finer than any estimate of k resolves
 
 
 @dataclass(frozen=True)
@@ -310,6 +311,8 @@ def check_k_range(k_range: tuple[float, float]) -> tuple[float, float]:
             raise ConfigError(f"k_range: {end} must be in [0, 1], got {x}")
     if not lo < hi:
         raise ConfigError(f"k_range: expected LO < HI, got {lo} {hi}")
+    if hi - lo < MIN_K_WIDTH:  # narrower: grid nodes coincide, tau^2 underflows in the fits
+        raise ConfigError(f"k_range: HI - LO must be at least {MIN_K_WIDTH:g}, got {hi - lo:.3g}")
     return lo, hi
 
 
