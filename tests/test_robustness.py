@@ -217,6 +217,14 @@ def cases() -> list[Case]:
         )
     )
     add(airframe_case("rotors-empty", "airframe.rotors", rotors=[]))
+    add(  # 16 rotors are allowed, the default multilinear surrogate takes 12 (C++ threw)
+        airframe_case(
+            "surrogate-16-rotors",
+            "assessment.rho_fit",
+            "simulate",
+            rotors=[{"angle": 22.5 * i, "spin": 1 - 2 * (i % 2)} for i in range(16)],
+        )
+    )
     add(airframe_case("rotors-mapping", "airframe.rotors", rotors={"a": 1}))
     add(airframe_case("name-long", "airframe.name", name=["x" * 100_000]))
     add(airframe_case("mass-long-string", "airframe.mass", mass="9" * 100_000))

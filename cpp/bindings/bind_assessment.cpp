@@ -10,6 +10,7 @@ namespace py = pybind11;
 using namespace quadcap;
 
 void bind_assessment(py::module_& m) {
+    m.attr("MULTILINEAR_MAX_ROTORS") = kMultilinearMaxRotors;
     py::class_<EkfTuning>(m, "EkfTuning")
         .def(py::init<>())
         .def_readwrite("process", &EkfTuning::process)

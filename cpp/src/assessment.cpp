@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <string>
 
 namespace quadcap {
 
@@ -154,7 +155,9 @@ void RhoFit::validate(int rotors) const {
     for (std::size_t i = 1; i < grid.size(); ++i)
         if (!(grid[i] > grid[i - 1]))
             throw std::invalid_argument("fit: multilinear grid must increase");
-    if (rotors > 12) throw std::invalid_argument("fit: multilinear needs at most 12 rotors");
+    if (rotors > kMultilinearMaxRotors)
+        throw std::invalid_argument("fit: multilinear needs at most " +
+                                    std::to_string(kMultilinearMaxRotors) + " rotors");
     double count = std::pow(static_cast<double>(grid.size()), rotors);
     if (static_cast<double>(values.size()) != count)
         throw std::invalid_argument("fit: multilinear needs grid size ^ rotors node values");

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Actuation', 'AssessmentSettings', 'CertifiedMargin', 'ControllerSpec', 'ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FacetTableBuild', 'FitFamily', 'HealthSchedule', 'HoverReference', 'MAX_ROTORS', 'PdGains', 'ReplayResult', 'ReplaySpec', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioRun', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'binomial', 'box_qp', 'cancel', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'progress', 'recovery_degree', 'recovery_zonotope', 'reset_cancel', 'rk4_step', 'run_replay', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
+__all__: list[str] = ['Actuation', 'AssessmentSettings', 'CertifiedMargin', 'ControllerSpec', 'ControllerType', 'EkfTuning', 'EpsilonSpec', 'FacetTable', 'FacetTableBuild', 'FitFamily', 'HealthSchedule', 'HoverReference', 'MAX_ROTORS', 'MULTILINEAR_MAX_ROTORS', 'PdGains', 'ReplayResult', 'ReplaySpec', 'RhoFit', 'RigidBody', 'ScenarioResult', 'ScenarioRun', 'ScenarioSpec', 'StepProfile', 'TrialBatch', 'TrialOutcome', 'acai', 'acai_batch', 'binomial', 'box_qp', 'cancel', 'initial_error', 'kalman_rank', 'lqr_control', 'pd_control', 'progress', 'recovery_degree', 'recovery_zonotope', 'reset_cancel', 'rk4_step', 'run_replay', 'run_trial', 'run_trials', 'signed_distance', 'state_derivative', 'state_jacobian', 'zero_order_hold', 'zonotope_margin']
 class FacetTableBuild:
     """
     Where a table build's time went (wall seconds) and each phase's work.
@@ -825,3 +825,4 @@ def zonotope_margin(generators: typing.Annotated[numpy.typing.ArrayLike, numpy.f
     Toolbox-convention margin of point in the zonotope centre + generators [-1, 1]^M.
     """
 MAX_ROTORS: int = 16
+MULTILINEAR_MAX_ROTORS: int = 12

@@ -65,6 +65,10 @@ private:
 // row-major order, rotor 1 slowest), extrapolated linearly from the edge cells outside the grid.
 enum class FitFamily { quadratic, double_exponential, fourier2, multilinear };
 
+// The most rotors a multilinear surrogate takes: a step sums its cell's 2^m corners
+// (Python: quadcap._core.MULTILINEAR_MAX_ROTORS, checked against the airframe in the config).
+constexpr int kMultilinearMaxRotors = 12;
+
 struct RhoFit {
     FitFamily family = FitFamily::double_exponential;
     Eigen::Matrix<double, 6, 1> coefficients = Eigen::Matrix<double, 6, 1>::Zero();
