@@ -1222,6 +1222,23 @@ def test_a_damaged_log_is_one_line(how, expect, flight_log, tmp_path):
     assert not (tmp_path / "r.h5").exists() and temporaries(tmp_path) == []
 
 
+RFLYMAD_LOG = PX4_EXPORT.parent / "rflymad-hil-motor-failure/TestCase_1_2000000000.ulg"
+
+
+def test_a_log_start_beyond_any_date_is_no_date(tmp_path):
+    """A ULog header whose start timestamp is 2^64 - 1 us: the UTC start (GPS time less the
+    boot time since the start) lies beyond datetime's years, a ValueError traceback."""
+    if not RFLYMAD_LOG.is_file():
+        pytest.skip(f"no {RFLYMAD_LOG}")
+    data = bytearray(RFLYMAD_LOG.read_bytes())  # with GPS: vehicle_gps_position.time_utc_usec
+    data[8:16] = (2**64 - 1).to_bytes(8, "little")  # the header's timestamp field
+    (tmp_path / "l.ulg").write_bytes(bytes(data))
+    proc = quadcap(["replay", "l.ulg", "--config", "rflymad-hil", "-o", "r.h5", "--quiet"],
+                   tmp_path)  # fmt: skip
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["l.ulg", "r-events.csv", "r.h5"]
+
+
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_one_bad_log_is_its_row_and_the_others_are_written(workers, flight_log, tmp_path):
     ulg, csv = flight_log

@@ -450,11 +450,11 @@ def utc_start(
     if not fixed.size:
         return None
     start = (utc[fixed[0]] - (boot[fixed[0]] - log_start_us)) / 1e6
-    return (
-        datetime.fromtimestamp(start, tz=timezone.utc)
-        .replace(tzinfo=None)
-        .isoformat(timespec="seconds")
-    )
+    try:
+        when = datetime.fromtimestamp(start, tz=timezone.utc)
+    except (ValueError, OverflowError, OSError):  # a damaged header or GPS clock: no date
+        return None
+    return when.replace(tzinfo=None).isoformat(timespec="seconds")
 
 
 def hover_thrust(log: RawLog, time: np.ndarray) -> np.ndarray:
