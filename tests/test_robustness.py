@@ -1222,6 +1222,18 @@ def test_a_damaged_log_is_one_line(how, expect, flight_log, tmp_path):
     assert not (tmp_path / "r.h5").exists() and temporaries(tmp_path) == []
 
 
+def test_acai_of_16_rotors_needs_no_surrogate(tmp_path):
+    """The multilinear surrogate's 12-rotor limit is the runs' (simulate, replay): acai of the
+    same 16-rotor config, assessment section and all, still reports."""
+    rotors = "".join(f"    - {{angle: {22.5 * i}, spin: {1 - 2 * (i % 2)}}}\n" for i in range(16))
+    (tmp_path / "c.yaml").write_text(
+        "airframe:\n  mass: 3\n  inertia: [0.1, 0.1, 0.2]\n  rotor_defaults: {arm: 0.5, k_mu: "
+        f"0.02, f_min: 0, f_max: 5}}\n  rotors:\n{rotors}assessment: {{epsilon: 0.4, N: 2}}\n"
+    )
+    proc = quadcap(["acai", "c.yaml"], tmp_path)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+
+
 RFLYMAD_LOG = PX4_EXPORT.parent / "rflymad-hil-motor-failure/TestCase_1_2000000000.ulg"
 
 

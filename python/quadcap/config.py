@@ -989,18 +989,11 @@ def parse_assessment(data: Any, base: Path, rotors: int) -> Assessment:
         int(t["trials"]),
         int(t["seed"]),
     )
-    rho_fit = _rho_fit(v["rho_fit"], base)
-    if rho_fit.family in (None, SURROGATE) and rotors > _core.MULTILINEAR_MAX_ROTORS:
-        raise ConfigError(
-            f"assessment.rho_fit: the multilinear surrogate on k takes at most "
-            f"{_core.MULTILINEAR_MAX_ROTORS} rotors, the airframe has {rotors}; give a family "
-            f"of tau ({', '.join(FIT_COEFFICIENTS)}) with its coefficients"
-        )
     return Assessment(
         measure=v["measure"],
         horizon=v["T"],
         steps=steps if v["N"] is None else int(v["N"]),
-        rho_fit=rho_fit,
+        rho_fit=_rho_fit(v["rho_fit"], base),
         capability_from=v["capability_from"],
         epsilon=v["epsilon"],
         epsilon_file=None

@@ -141,6 +141,12 @@ def plan(config: Config) -> Plan:
         raise ConfigError(
             f"airframe.rotors: the scenario needs {MIN_LOOP_ROTORS} to {MAX_ROTORS} rotors, got {m}"
         )
+    if config.assessment.rho_fit.family in (None, SURROGATE) and m > _core.MULTILINEAR_MAX_ROTORS:
+        raise ConfigError(
+            f"assessment.rho_fit: the multilinear surrogate on k takes at most "
+            f"{_core.MULTILINEAR_MAX_ROTORS} rotors, the airframe has {m}; give a family of tau "
+            f"({', '.join(fitting.PAPER_FAMILIES)}) with its coefficients"
+        )
     # Every enumeration the run needs is estimated before any is built, so that one too large
     # for memory or time is refused before any other work: the trials' rho_T when epsilon is
     # measured, then the table (which is built here).
