@@ -22,6 +22,7 @@ def _interrupted_early(signum: int, frame: object) -> None:
 for _sig in (_signal.SIGINT, _signal.SIGTERM, _signal.SIGHUP):
     _signal.signal(_sig, _interrupted_early)
 
+import errno  # noqa: E402
 import sys  # noqa: E402
 
 # One OpenBLAS thread (quadcap's heavy work is its C++ core; BLAS serves small fits): under a
@@ -55,11 +56,14 @@ def run() -> None:
 def _out_of_memory(exc: BaseException) -> bool:
     """A MemoryError of an import (the command line's own, or a command's lazy one the command
     line did not take: a compiled library the loader could not map under a memory limit is an
-    ImportError, NumPy's wraps the loader's message)."""
+    ImportError, NumPy's wraps the loader's message; the import system's own listing of a
+    package folder an OSError ENOMEM)."""
     seen: BaseException | None = exc
     while seen is not None:
-        if isinstance(seen, MemoryError) or (
-            isinstance(seen, ImportError) and "failed to map segment" in str(seen)
+        if (
+            isinstance(seen, MemoryError)
+            or (isinstance(seen, ImportError) and "failed to map segment" in str(seen))
+            or (isinstance(seen, OSError) and seen.errno == errno.ENOMEM)
         ):
             return True
         seen = seen.__cause__ or seen.__context__
