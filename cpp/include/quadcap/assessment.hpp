@@ -66,7 +66,8 @@ private:
 enum class FitFamily { quadratic, double_exponential, fourier2, multilinear };
 
 // The most rotors a multilinear surrogate takes: a step sums its cell's 2^m corners
-// (Python: quadcap._core.MULTILINEAR_MAX_ROTORS, checked against the airframe in the config).
+// (Python: quadcap._core.MULTILINEAR_MAX_ROTORS, checked against the airframe where a run plans
+// its surrogate, scenario.plan).
 constexpr int kMultilinearMaxRotors = 12;
 
 struct RhoFit {
