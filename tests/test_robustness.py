@@ -33,7 +33,9 @@ import h5py
 import numpy as np
 import pytest
 import yaml
+from log_metrics import RFLYMAD
 from quadcap.schema import packaged_config
+from realistic_log import REAL_LOG
 
 PAPER = yaml.safe_load(packaged_config("paper.yaml").read_text())
 TIME_BOUND = 15.0  # s per case: generous for a loaded 2-core machine (a refusal takes < 1 s idle)
@@ -987,9 +989,6 @@ def test_a_file_size_limit_in_replay(workers, flight_log, tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["events.csv"]  # the table of errors
 
 
-PX4_EXPORT = Path(__file__).resolve().parents[1].parent / "shared/data/px4-quadx-rotor-faults"
-
-
 @pytest.mark.parametrize("log", ["synthetic-ulg", "px4-export"])
 def test_no_byte_can_be_written_in_replay(log, flight_log, tmp_path):
     """A file-size limit of one byte: not even HDF5's superblock reaches the file, and HDF5
@@ -997,10 +996,10 @@ def test_no_byte_can_be_written_in_replay(log, flight_log, tmp_path):
     buffer, and freed the garbage in it (SIGSEGV in the real ulog2csv export's replay)."""
     if log == "synthetic-ulg":
         args = [str(flight_log[0]), "--config", str(flight_log[0].parent / "px.yaml")]
-    elif PX4_EXPORT.is_dir():
-        args = [str(PX4_EXPORT), "--config", "px4-quadx"]
+    elif REAL_LOG.is_dir():
+        args = [str(REAL_LOG), "--config", "px4-quadx"]
     else:
-        pytest.skip(f"no {PX4_EXPORT}")
+        pytest.skip(f"no {REAL_LOG}")
     proc = quadcap(["replay", *args, "-o", "r.h5"], tmp_path, preexec_fn=limited(fsize=1))
     one_line(proc, 1, "r.h5: File too large")
     assert list(tmp_path.iterdir()) == []
@@ -1234,7 +1233,7 @@ def test_acai_of_16_rotors_needs_no_surrogate(tmp_path):
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
 
 
-RFLYMAD_LOG = PX4_EXPORT.parent / "rflymad-hil-motor-failure/TestCase_1_2000000000.ulg"
+RFLYMAD_LOG = RFLYMAD / "TestCase_1_2000000000.ulg"
 
 
 def test_a_log_start_beyond_any_date_is_no_date(tmp_path):
