@@ -67,9 +67,9 @@ def rts(
     zero = np.zeros(4)
     for i in range(len(xs) - 2, -1, -1):
         shift = zero if drift is None else drift[i]
-        q = None if q_d is None else q_d[i]
-        x_p, p_p = predict(ref, xs[i], ps[i], u_c[i], dt, q, shift)
-        f = transition(ref, np.concatenate([xs[i, :8], xs[i, 8:] + shift]), u_c[i], dt)
+        xa = np.concatenate([xs[i, :8], xs[i, 8:] + shift])  # d + drift, held over the step
+        x_p, p_p = predict(ref, xa, ps[i], u_c[i], dt, None if q_d is None else q_d[i])
+        f = transition(ref, xa, u_c[i], dt)
         c = ps[i] @ f.T @ np.linalg.inv(p_p)
         xs[i] = xs[i] + c @ (xs[i + 1] - x_p)
         p = ps[i] + c @ (ps[i + 1] - p_p) @ c.T
