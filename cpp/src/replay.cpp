@@ -88,10 +88,10 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
 
     ReplayResult out;
     size_causal_series(out, n, m);
-    // Filled as the filter goes (reserved, not value-initialised: zeroing 1.3 kB a step cost
+    // Filled as the filter goes (reserved, not value-initialised: zeroing 1.4 kB a step cost
     // a fifth of the smoothing).
     std::vector<FilterRecord> records;
-    if (spec.smooth) records.reserve(static_cast<std::size_t>(n));
+    if (spec.smooth) reserve_records(records, static_cast<std::size_t>(n));
 
     const Effectiveness bf = spec.actuation.B_f;
     FaultAssessment assessment(spec.actuation, spec.assessment, spec.dt);

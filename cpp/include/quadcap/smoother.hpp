@@ -26,6 +26,12 @@ struct SmoothedStep {
     Eigen::Matrix4d fault_covariance;
 };
 
+// Room for n records without value-initialising them. Where the kernel hands out transparent
+// huge pages on request (Linux), the room asks for them: the records of a 4-minute log are
+// about 86 MB, written once and read once, and the first touch of each 4 kB page (a page fault
+// every third record) cost a third of the smoothing.
+void reserve_records(std::vector<FilterRecord>& records, std::size_t n);
+
 // The smoothed estimates X_i|N and covariances P_i|N of every record, from the last record back
 // to the first (the last is its own smoothed estimate; its command is not used). With x_p, P_p
 // the prior of step i+1 from record i and F its transition Jacobian:
