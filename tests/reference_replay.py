@@ -197,3 +197,39 @@ def write_result(out: Path, flight, config, result) -> dict[str, np.ndarray]:
         config_text=config.text,
     )
     return arrays
+
+
+def cusum_events(
+    time: np.ndarray, loss: np.ndarray, sigma: np.ndarray, ok: np.ndarray, rule
+) -> list[tuple[int, int, bool, int, int | None]]:
+    """The two-sided CUSUM of quadcap.diagnosis._cusum_events as the plain recursion, row by
+    row: g = max(0, g + step), the onset (end) the row after the last reset when g crosses
+    rule.evidence; a row that is not `ok` closes an active event and restarts the detector."""
+    weight = np.diff(time, append=time[-1]) / sigma
+    ref = 0.5 * rule.min_loss
+    events: list[tuple[int, int, bool, int, int | None]] = []
+    g, zero, onset, active, total, count, alarm = 0.0, 0, 0, False, 0.0, 0, 0
+    for i in range(len(time)):
+        if not ok[i]:
+            if active:
+                events.append((onset, i, True, alarm, None))
+            g, zero, active = 0.0, i + 1, False
+            continue
+        if active:
+            total, count = total + loss[i], count + 1
+            step = 0.5 * total / count - loss[i]
+        else:
+            step = loss[i] - ref
+        g += step * weight[i]
+        if g <= 0.0:
+            g, zero = 0.0, i + 1
+        elif g > rule.evidence:
+            if active:
+                events.append((onset, zero, False, alarm, i))
+            else:
+                onset, alarm = zero, i
+                total, count = float(np.sum(loss[onset : i + 1])), i + 1 - onset
+            active, g, zero = not active, 0.0, i + 1
+    if active:
+        events.append((onset, len(time), True, alarm, None))
+    return events

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import reference_replay
 from quadcap import diagnosis
 from quadcap.config import EventRule
 
@@ -149,6 +150,29 @@ def test_cusum_events_onset_end_level_against_the_construction():
     assert first["health"] == pytest.approx(0.4, abs=0.02)
     assert first["health_low"] < 0.4 < first["health_high"]
     assert second["onset"] == pytest.approx(30.0, abs=0.02) and second["end"] is None
+
+
+@pytest.mark.parametrize("window", [1, 7, diagnosis.CUSUM_WINDOW])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_cusum_in_windows_matches_the_row_by_row_recursion(monkeypatch, window, seed):
+    """The vector form (windows carried into each other, ended at each crossing) against the
+    plain recursion of tests/reference_replay.py on a noisy rotor with many events of random
+    length and level, uneven time steps, infinite sigma rows and breaks in the data."""
+    monkeypatch.setattr(diagnosis, "CUSUM_WINDOW", window)
+    rng = np.random.default_rng(seed)
+    n = 6000
+    time = np.cumsum(rng.uniform(0.002, 0.006, n))
+    loss = 0.05 * rng.standard_normal(n)
+    for a in rng.integers(0, n, 25):
+        loss[a : a + rng.integers(20, 600)] += rng.uniform(0.1, 1.0)
+    sigma = rng.uniform(0.02, 0.1, n)
+    sigma[rng.integers(0, n, 50)] = np.inf
+    ok = rng.random(n) > 0.002
+    ok[4000:4100] = False
+    want = reference_replay.cusum_events(time, loss, sigma, ok, RULE)
+    got = diagnosis._cusum_events(time, loss, sigma, ok, RULE)
+    assert len(want) > 10
+    assert got == want
 
 
 def test_noise_dips_and_losses_below_min_loss_make_no_event():

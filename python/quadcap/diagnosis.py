@@ -198,45 +198,59 @@ def healthy_scatter(k: np.ndarray, valid: np.ndarray) -> float:
     return float(np.quantile(loss, 0.75) / 0.674)
 
 
+CUSUM_WINDOW = 1024  # rows the CUSUM's vector form takes at a time (_cusum_events)
+
+
 def _cusum_events(
     time: np.ndarray, loss: np.ndarray, sigma: np.ndarray, ok: np.ndarray, rule: EventRule
 ) -> list[tuple[int, int, bool, int, int | None]]:
     """(onset row, end row, still active, row the onset was detected at, row the end was
     detected at or None) of one rotor's events by a two-sided CUSUM in time units
     (fault_events); `ok` False rows break the data: an event active there stays open with
-    that row as its end."""
-    n = len(time)
-    # Python floats in lists: the loop is sequential by nature, and indexing lists is several
-    # times faster than indexing NumPy arrays element by element
-    weight = (np.diff(time, append=time[-1]) / sigma).tolist()
-    losses, oks = loss.tolist(), ok.tolist()
+    that row as its end.
+
+    Page's recursion g_i = max(0, g_i-1 + c_i) in closed form, a window of rows at a time:
+    with G the running sum of the increments from the window's start g, g_i = G_i - min(0,
+    min_j<=i G_j), zero exactly where the evidence was reset. A window ends at the first
+    crossing of `evidence` (the detector changes state there) or is carried whole into the
+    next, so each row is summed once and each change costs at most one window."""
+    weight = np.diff(time, append=time[-1]) / sigma
     ref = 0.5 * rule.min_loss
     events: list[tuple[int, int, bool, int, int | None]] = []
-    g, zero, onset, active, total, count, alarm = 0.0, 0, 0, False, 0.0, 0, 0
-    for i in range(n):
-        if not oks[i]:
+    for start, stop in runs(ok):
+        i, g, zero, active = start, 0.0, start, False
+        onset, alarm, total, count = start, start, 0.0, 0  # of the active event
+        while i < stop:
+            rows = slice(i, min(i + CUSUM_WINDOW, stop))
+            li = loss[rows]
+            if active:  # evidence of a return below half the level (the mean loss so far)
+                totals = total + np.cumsum(li)
+                counts = count + np.arange(1, len(li) + 1)
+                step = 0.5 * totals / counts - li
+            else:  # evidence of a loss above min_loss / 2
+                step = li - ref
+            run = g + np.cumsum(step * weight[rows])
+            evidence = run - np.minimum.accumulate(np.minimum(run, 0.0))
+            crossed = np.flatnonzero(evidence > rule.evidence)
+            last = int(crossed[0]) if crossed.size else len(li) - 1
+            resets = np.flatnonzero(evidence[: last + 1] <= 0.0)
+            if resets.size:
+                zero = i + int(resets[-1]) + 1
+            if not crossed.size:
+                g = float(evidence[-1])
+                if active:
+                    total, count = float(totals[-1]), int(counts[-1])
+                i = rows.stop
+                continue
+            row = i + last
             if active:
-                events.append((onset, i, True, alarm, None))
-            g, zero, active = 0.0, i + 1, False
-            continue
-        li = losses[i]
-        if active:
-            total, count = total + li, count + 1
-            step = 0.5 * total / count - li  # evidence of a return below half the level
-        else:
-            step = li - ref  # evidence of a loss above min_loss / 2
-        g += step * weight[i]
-        if g <= 0.0:
-            g, zero = 0.0, i + 1
-        elif g > rule.evidence:
-            if active:
-                events.append((onset, zero, False, alarm, i))
+                events.append((onset, zero, False, alarm, row))
             else:
-                onset, alarm = zero, i
-                total, count = sum(losses[onset : i + 1]), i + 1 - onset
-            active, g, zero = not active, 0.0, i + 1
-    if active:
-        events.append((onset, n, True, alarm, None))
+                onset, alarm = zero, row
+                total, count = float(loss[onset : row + 1].sum()), row + 1 - onset
+            active, g, zero, i = not active, 0.0, row + 1, row + 1
+        if active:
+            events.append((onset, stop, True, alarm, None))
     return events
 
 
