@@ -96,7 +96,7 @@ def test_a_local_file_wins_over_a_packaged_name(tmp_path, monkeypatch):
         ("- 1\n- 2\n", r"expected a mapping at the top level"),
         ("airframe: {preset: paper}\nfaults: {rotor: 1}\n", r"faults: expected a list"),
         ("airframe: {preset: paper}\nsim: {duration: 1.0e+9}\n", r"sim\.duration: .* the limit is"),
-        ("airframe: {preset: paper}\nsim: {duration: 1e9}\n", r"as text: write 1.0e\+9"),
+        ("airframe: {preset: paper}\nsim: {duration: 1e9}\n", r"sim\.duration: .* the limit is"),
     ],
 )
 def test_yaml_errors_name_the_file_and_line(tmp_path, text, message):
@@ -104,6 +104,32 @@ def test_yaml_errors_name_the_file_and_line(tmp_path, text, message):
     path.write_text(text)
     with pytest.raises(ConfigError, match=message):
         load_config(path)
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ("1:30", r"sim\.duration: expected a number, got '1:30' \(YAML 1\.1 reads 90; .* write 90"),
+        ("0_2", r"got '0_2' \(YAML 1\.1 reads 2;"),
+        ("0b11", r"got '0b11' \(YAML 1\.1 reads 3;"),
+        ("yes", r"expected a number, got 'yes'$"),
+        ("2026-01-01", r"expected a number, got '2026-01-01'$"),
+    ],
+)
+def test_numbers_are_read_as_yaml_1_2_does(tmp_path, value, message):
+    """YAML 1.1's base-60, underscore, binary, yes/no and date scalars are text (YAML 1.2's
+    core schema), which a number key refuses naming the number YAML 1.1 would have read."""
+    path = tmp_path / "c.yaml"
+    path.write_text(f"airframe: {{preset: paper}}\nsim: {{duration: {value}}}\n")
+    with pytest.raises(ConfigError, match=message):
+        load_config(path)
+
+
+@pytest.mark.parametrize(("value", "number"), [("0x10", 16), ("0o17", 15), ("010", 10), ("2e0", 2)])
+def test_yaml_1_2_numbers(tmp_path, value, number):
+    path = tmp_path / "c.yaml"
+    path.write_text(f"airframe: {{preset: paper}}\nsim: {{duration: {value}}}\n")
+    assert load_config(path).sim.duration == number
 
 
 def test_binary_config_is_named(tmp_path):

@@ -1298,6 +1298,11 @@ Packaged configs and airframe presets (`quadcap config list`, `quadcap config sh
 `quadcap config copy NAME`) can be named wherever a CONFIG is taken: `quadcap acai octo` reads
 `airframe: {preset: octo}`. A file of that name in the working directory wins, then a packaged
 config, then a preset.
+
+**Numbers are read as YAML 1.2 reads them** (its core schema), not as YAML 1.1 (PyYAML's
+default): `1e9` and `.5` are numbers, `010` is 10, `0x10` 16 and `0o17` 15; YAML 1.1's base-60
+`1:30` (90), `1_000`, `0b11`, `yes`/`no`/`on`/`off` and dates are text, so a number key refuses
+them in one line that names the number YAML 1.1 would have read. Booleans are `true`/`false`.
 """
 PRESETS_INTRO = """## Airframe presets
 

@@ -51,7 +51,8 @@ class _DuplicateKey(Exception):
 
 
 class _Loader(_BASE_LOADER):  # type: ignore[misc, valid-type]
-    """The safe loader, refusing a key given twice in one mapping (PyYAML keeps the last)."""
+    """The safe loader, refusing a key given twice in one mapping (PyYAML keeps the last), with
+    YAML 1.2's core schema for plain scalars (`_CORE_SCALARS`)."""
 
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:
         if isinstance(node, yaml.MappingNode):
@@ -67,16 +68,41 @@ class _Loader(_BASE_LOADER):  # type: ignore[misc, valid-type]
                     break
         return super().construct_mapping(node, deep)
 
-    def construct_huge_int(self, node: Any) -> Any:
-        """An integer, or +-inf for one of more digits than Python converts (4,300): the
-        number checks then name its key as not finite."""
+    def construct_core_int(self, node: Any) -> Any:
+        """A YAML 1.2 core integer: decimal, 0o octal or 0x hexadecimal (YAML 1.1's 010 is 8,
+        and construct_yaml_int reads it so); +-inf for one of more digits than Python converts
+        (4,300): the number checks then name its key as not finite."""
+        text = str(self.construct_scalar(node))
+        sign, digits = (-1, text[1:]) if text.startswith("-") else (1, text.lstrip("+"))
+        base = {"0o": 8, "0x": 16}.get(digits[:2], 10)
         try:
-            return self.construct_yaml_int(node)
-        except ValueError:
-            return -math.inf if str(node.value).lstrip().startswith("-") else math.inf
+            return sign * int(digits[2:] if base != 10 else digits, base)
+        except ValueError:  # more digits than Python converts (4,300)
+            return -math.inf if sign < 0 else math.inf
 
 
-_Loader.add_constructor("tag:yaml.org,2002:int", _Loader.construct_huge_int)
+# Plain scalars are resolved as YAML 1.2's core schema does, not as PyYAML's YAML 1.1: there
+# 1:30 is the base-60 number 90, 0_2 is 2, 010 is 8, 0b11 is 3, yes/no/on/off are booleans,
+# 2026-01-01 a date and 1e9 text. Here all of those but 010 (10) and 1e9 (a number) are text,
+# which a number key then refuses with its name; 0x10 is 16 and 0o17 15, as in YAML 1.2.
+_CORE_SCALARS = (
+    ("tag:yaml.org,2002:bool", r"^(?:true|True|TRUE|false|False|FALSE)$", "tTfF"),
+    ("tag:yaml.org,2002:int", r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$", "-+0123456789"),
+    (
+        "tag:yaml.org,2002:float",
+        r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+        r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$",
+        "-+.0123456789",
+    ),
+)
+_YAML_11_ONLY = {t for t, _, _ in _CORE_SCALARS} | {"tag:yaml.org,2002:timestamp"}
+_Loader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in rules if tag not in _YAML_11_ONLY]
+    for first, rules in _BASE_LOADER.yaml_implicit_resolvers.items()
+}
+for _tag, _pattern, _first in _CORE_SCALARS:
+    _Loader.add_implicit_resolver(_tag, re.compile(_pattern), list(_first))
+_Loader.add_constructor("tag:yaml.org,2002:int", _Loader.construct_core_int)
 _LOADER: Any = _Loader
 
 
@@ -139,8 +165,10 @@ def check_number(
     count as numbers; `below` is a strict upper bound."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         hint = ""
-        if isinstance(value, str) and _looks_numeric(value):
-            hint = f" (YAML reads {describe(value)} as text: write 1.0e+9 or 1000000000)"
+        old = _yaml_11_number(value) if isinstance(value, str) else None
+        if old is not None:  # 1_000, 1:30 (docs/config.md: Numbers)
+            hint = f" (YAML 1.1 reads {old:g}; configs are YAML 1.2, where it is text: "
+            hint += f"write {old:g})"
         raise ConfigError(f"{path}: expected a number, got {describe(value)}{hint}")
     try:
         finite = math.isfinite(value)
@@ -162,12 +190,16 @@ def check_number(
     return int(value) if integer else float(value)
 
 
-def _looks_numeric(text: str) -> bool:
+def _yaml_11_number(text: str) -> float | None:
+    """The number YAML 1.1 reads in text that YAML 1.2 leaves text (1_000, 0b11, 1:30: base 60,
+    90), or None."""
     try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+        value = yaml.load(text, Loader=yaml.SafeLoader)  # noqa: S506 - a safe loader
+    except yaml.YAMLError:
+        value = None
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    return None
 
 
 def check_list(value: Any, path: str, length: int | None = None, what: str = "numbers") -> list:
