@@ -1057,12 +1057,15 @@ def test_a_memory_limit_is_one_line(args, code, expect, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_blas_under_a_memory_limit_completes_or_is_one_line(tmp_path):
-    """The hexacopter's fit under 500 MB of address space: OpenBLAS's thread pool used to retry
-    its allocations for minutes on the main thread (holding the GIL, so SIGTERM was ignored)
-    or end the process with its own message."""
-    proc = quadcap(["fit-rho", "hexa-pnpnpn", "--quiet"], tmp_path,
-                   preexec_fn=limited(**{"as": 500_000_000}))  # fmt: skip
+@pytest.mark.parametrize("megabytes", [250, 300, 400, 500])
+def test_blas_under_a_memory_limit_completes_or_is_one_line(megabytes, tmp_path):
+    """The hexacopter's fit under a few hundred MB of address space: OpenBLAS's thread pool
+    used to retry its allocations for minutes on the main thread (holding the GIL, so SIGTERM
+    was ignored); with one thread, its work buffer still could not be had at 300-400 MB, where
+    it printed its own message and exited, or retried for minutes (fitting.claim_blas_buffers);
+    at 250 MB the facet table's threads could not start (std::system_error)."""
+    proc = quadcap(["fit-rho", "hexa-scenario", "--samples", "30", "--quiet"], tmp_path,
+                   preexec_fn=limited(**{"as": megabytes * 1_000_000}))  # fmt: skip
     if proc.returncode != 0:
         one_line(proc, 1, "out of memory")
     assert "OpenBLAS" not in proc.stderr, proc.stderr

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 from scipy.interpolate import RegularGridInterpolator
 
@@ -43,7 +44,7 @@ from quadcap.config import (
     measure_units,
 )
 from quadcap.formats import fit as fit_format
-from quadcap.schema import ConfigError, check_number
+from quadcap.schema import ConfigError, address_space_left, check_number
 
 PAPER_FAMILIES = tuple(FIT_COEFFICIENTS)
 FORMULAS = {
@@ -55,6 +56,11 @@ FORMULAS = {
 NAMES = FIT_COEFFICIENTS
 # The paper's exponential fit (eq. 25), one of the starting points.
 PAPER_EXPONENTIAL = (-1.304, -9.793, 1.161, 0.9444)
+# OpenBLAS (NumPy's and SciPy's, one copy each) takes a 32 MB work buffer on its first LAPACK
+# call and keeps it. Under an address-space limit that leaves no room for one it retries for
+# minutes on the main thread, holding the GIL (no signal is acted on), or prints its own message
+# and exits: the fits take both buffers before any other work, with room checked first.
+BLAS_BUFFERS_BYTES = 2 * 33 * 2**20 + 16 * 2**20
 
 
 # Grid levels per rotor: 9 (8 intervals over the box), fewer when 9^m nodes would exceed
@@ -332,6 +338,26 @@ def check_sampling(samples: int, folds: int) -> int:
     return samples
 
 
+_blas_claimed = False
+
+
+def claim_blas_buffers() -> None:
+    """NumPy's and SciPy's OpenBLAS work buffers (BLAS_BUFFERS_BYTES), taken now (once per
+    process), or MemoryError when the address-space limit leaves no room for them."""
+    global _blas_claimed
+    if _blas_claimed:
+        return
+    room = address_space_left()
+    if room < BLAS_BUFFERS_BYTES:
+        raise MemoryError(
+            f"the fits need about {BLAS_BUFFERS_BYTES / 2**20:.0f} MB of BLAS work space, "
+            f"{max(room, 0) / 2**20:.0f} MB is left under the address-space limit"
+        )
+    np.linalg.solve(np.eye(2), np.ones(2))
+    scipy.linalg.lapack.dtrtri(np.eye(2))
+    _blas_claimed = True
+
+
 def fit_rho(
     margin: Callable[[np.ndarray], np.ndarray],
     rotors: int,
@@ -348,6 +374,7 @@ def fit_rho(
     multilinear surrogate. progress(count) is called as samples are evaluated."""
     samples = check_sampling(samples, folds)
     levels = resolve_grid_levels(rotors, grid_levels)
+    claim_blas_buffers()
     rng = np.random.default_rng(seed)
     k = sample_health(rng, samples, rotors, k_range)
     parts = []
@@ -420,6 +447,7 @@ def fit_airframe(
     horizon, steps, k_range, samples, levels = check_options(
         airframe, samples, horizon, steps, k_range, folds, grid_levels
     )
+    claim_blas_buffers()  # before the table takes the memory
     if measure == "recovery":
         table = recovery.recovery_table(
             airframe, horizon, steps, allow_large=allow_large, name="steps"

@@ -133,6 +133,22 @@ def memory_limit() -> float:
     return limit
 
 
+def address_space_left() -> float:
+    """Bytes of address space this process may still map under `ulimit -v` (RLIMIT_AS), or
+    infinity without such a limit."""
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if soft == resource.RLIM_INFINITY:
+            return math.inf
+        with open("/proc/self/statm") as f:
+            mapped = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (ImportError, ValueError, OSError):  # pragma: no cover - non-Linux
+        return math.inf
+    return float(soft - mapped)
+
+
 def describe(value: Any) -> str:
     """A short repr for error messages (long values are cut)."""
     if isinstance(value, (list, tuple)) and len(value) > 8:

@@ -13,6 +13,7 @@
 #include <exception>
 #include <mutex>
 #include <stdexcept>
+#include <system_error>
 #include <thread>
 #include <vector>
 
@@ -42,9 +43,11 @@ inline void check(std::int64_t units = 0) {
     if (requested()) throw Cancelled();
 }
 
-// Runs work() on the calling thread and `extra` more std::threads, joins them all and rethrows
-// the first exception any of them raised (std::bad_alloc under a memory limit above all: an
-// exception leaving a std::thread, or a joinable thread destroyed, ends the process).
+// Runs work() on the calling thread and `extra` more std::threads (as many as can be started),
+// joins them all and rethrows the first exception any of them raised. work() must take its items
+// from a shared counter until none are left, so that one thread alone does it all. The first
+// exception is std::bad_alloc under a memory limit above all: one leaving a std::thread, or a
+// joinable thread destroyed, ends the process.
 template <class Work>
 void run_on_threads(int extra, Work&& work) {
     std::exception_ptr error;
@@ -57,13 +60,15 @@ void run_on_threads(int extra, Work&& work) {
             if (!error) error = std::current_exception();
         }
     };
+    // Every caller's work takes its items from a shared counter, so the threads that could be
+    // started (none, under a memory or process limit: std::system_error EAGAIN for a thread's
+    // stack) do all of it; a thread that cannot be started is not an error.
     std::vector<std::thread> pool;
     try {
         pool.reserve(static_cast<std::size_t>(extra));
         for (int t = 0; t < extra; ++t) pool.emplace_back(guarded);
-    } catch (...) {  // no thread could be started: the caller's share is all there is
-        const std::lock_guard<std::mutex> lock(mutex);
-        if (!error) error = std::current_exception();
+    } catch (const std::system_error&) {
+    } catch (const std::bad_alloc&) {
     }
     guarded();
     for (auto& t : pool) t.join();
