@@ -835,6 +835,33 @@ def test_size_messages_name_the_option_and_the_right_override():
     assert "allow" not in str(err.value)  # a config key has no override
 
 
+@pytest.mark.parametrize(
+    "args, config, expect",
+    [
+        (["fit-rho", "--samples", "999999"], None, "--samples: 999,999 samples take about"),
+        (["epsilon", "--trials", "9999999", "-o", "e.h5"], None, "--trials: 9,999,999 trials"),
+        (["simulate", "c.yaml", "-o", "s.h5"], {"trials": 9_999_999},
+         "assessment.epsilon_trials.trials: 9,999,999 trials take about"),
+    ],
+    ids=["fit-rho-samples", "epsilon-trials", "config-trials"],
+)  # fmt: skip
+def test_runaway_samples_and_trials_are_refused_with_their_estimate(args, config, expect, tmp_path):
+    """A fit of 999,999 samples (about 40 min) or 9,999,999 epsilon trials (7-20 min) is timed
+    on its first samples or trials and refused with the estimate and the limit, before the
+    rest; the option's override is named, a config key's way round it too."""
+    if config is not None:
+        text = dump({"airframe": {"preset": "paper"}, "assessment": {"epsilon_trials": config}})
+        (tmp_path / "c.yaml").write_text(text)
+    start = time.monotonic()
+    proc = quadcap([*args, "--quiet"], tmp_path)
+    line = one_line(proc, 2, expect)
+    assert time.monotonic() - start < 30, "the estimate must come before the work"
+    assert "limit 5 min" in line
+    assert ("pass --allow-large" in line) == (config is None), line
+    assert "quadcap epsilon --allow-large" in line or config is None, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == (["c.yaml"] if config else [])
+
+
 # ---------------------------------------------------------------- hostile environments
 # Real limits (resource.setrlimit in the child), real concurrent processes and real signals;
 # every wait is on a sign of progress (a file appearing, a process ending), never a fixed sleep.

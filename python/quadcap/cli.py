@@ -691,7 +691,8 @@ def export_command(results: str, folder: str, force: bool) -> None:
 @click.option(
     "--allow-large",
     is_flag=True,
-    help="Run even when the estimate exceeds half the memory or 5 min.",
+    help="Run even when the estimate (the facet table's, or the samples' margins and fits) "
+    "exceeds half the memory or 5 min.",
 )
 @click.option(
     "--scheduler",
@@ -893,6 +894,11 @@ def rho_convergence(
 )
 @click.option("--chunk", type=click.IntRange(min=1), default=None, help="Trials per task.")
 @click.option(
+    "--allow-large",
+    is_flag=True,
+    help="Run even when the trials' estimate (timed on the first 512) exceeds 5 min.",
+)
+@click.option(
     "-o",
     "--output",
     default=None,
@@ -912,6 +918,7 @@ def epsilon(
     rho: float | None,
     tolerance: float | None,
     chunk: int | None,
+    allow_large: bool,
     output: str | None,
     force: bool,
     quiet: bool,
@@ -948,6 +955,7 @@ def epsilon(
             chunk=chunk,
             rho=rho,
             tolerance=tolerance,
+            allow_large=allow_large,
             progress=update,
         )
     eps.write_epsilon(run, out, cfg.text)

@@ -50,6 +50,11 @@ MAX_TRIALS = 10_000_000  # 1.4 GB of per-trial arrays, about 10 min on 2 cores
 # the joined chunks.
 TRIAL_BYTES = 3 * (17 * 8 + 2)
 MAX_WORKERS = 256  # local threads
+# A local run of at least ESTIMATE_FROM trials is timed first on PROBE_TRIALS of them (the
+# same trials again later: a trial's numbers depend on (seed, i) only) and refused, with the
+# estimate, when it would take longer than recovery.TIME_LIMIT, unless allow_large.
+ESTIMATE_FROM = 50_000
+PROBE_TRIALS = 512
 
 
 # ---------------------------------------------------------------- statistics
@@ -239,6 +244,33 @@ def _run_dask(
         ) from None
 
 
+def check_trial_time(
+    problem: TrialProblem, seed: int, trials: int, workers: int, name: str
+) -> float:
+    """Estimated seconds of `trials` trials on `workers` threads, timed on the first
+    PROBE_TRIALS; a ConfigError naming `name` beyond recovery.TIME_LIMIT."""
+    start = time.perf_counter()
+    run_chunk(problem, seed, 0, PROBE_TRIALS, workers)
+    per_trial = (time.perf_counter() - start) / PROBE_TRIALS
+    seconds = per_trial * trials
+    if seconds > recovery.TIME_LIMIT:
+        limit = recovery.duration_text(recovery.TIME_LIMIT)
+        within = int(recovery.TIME_LIMIT / per_trial) // 1000 * 1000
+        how = (
+            "or pass `allow_large` to run it anyway"
+            if "." not in name
+            else "or measure it with `quadcap epsilon --allow-large` and give "
+            "assessment.epsilon_file"
+        )
+        raise ConfigError(
+            f"{name}: {trials:,} trials take about {recovery.duration_text(seconds)} on "
+            f"{workers} thread{'s' if workers != 1 else ''} ({per_trial * 1e3:.2g} ms each, "
+            f"timed on {PROBE_TRIALS}; limit {limit}); use fewer trials (about {within:,} fit "
+            f"in {limit}), {how}"
+        )
+    return seconds
+
+
 def local_cores() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -311,11 +343,15 @@ def measure_epsilon(
     tolerance: float | None = None,
     confidence: float = DEFAULT_CONFIDENCE,
     connect_timeout: float = CONNECT_TIMEOUT,
+    allow_large: bool = False,
+    name: str = "trials",
     progress: Callable[[int], None] | None = None,
 ) -> EpsilonRun:
     """epsilon of the config's (or the given) controller. Local runs use `workers` threads
     (default every core) and one C++ batch unless `chunk` is given; `scheduler` sends chunks
-    (default: four per cluster thread) to a Dask cluster instead. Same seed, same numbers."""
+    (default: four per cluster thread) to a Dask cluster instead. Same seed, same numbers.
+    A local run estimated longer than recovery.TIME_LIMIT is refused (check_trial_time; `name`
+    is the trial count's name in the message) unless allow_large."""
     trials, workers, chunk = check_options(
         trials, workers=workers, scheduler=scheduler, chunk=chunk, rho=rho, tolerance=tolerance
     )
@@ -338,6 +374,8 @@ def measure_epsilon(
             used_workers = None
         else:
             used_workers = workers or local_cores()
+            if trials >= ESTIMATE_FROM and not allow_large:
+                check_trial_time(problem, seed, trials, used_workers, name)
             size = chunk or trials
             chunks = _run_local(problem, seed, chunk_bounds(trials, size), used_workers, progress)
     finally:

@@ -22,6 +22,7 @@ The results file of `quadcap fit-rho -o FILE` is quadcap.formats.fit.
 from __future__ import annotations
 
 import math
+import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -61,6 +62,12 @@ PAPER_EXPONENTIAL = (-1.304, -9.793, 1.161, 0.9444)
 # minutes on the main thread, holding the GIL (no signal is acted on), or prints its own message
 # and exits: the fits take both buffers before any other work, with room checked first.
 BLAS_BUFFERS_BYTES = 2 * 33 * 2**20 + 16 * 2**20
+# Seconds per sample of the three paper families with their cross-validation (SciPy, one
+# thread): 0.3-1.4 ms at 4,000 to 40,000 samples of the packaged airframes (2-core machine),
+# about the upper end taken. With the margins' cost, timed on the first MARGIN_PROBE samples, it
+# gives a fit's time before it starts, refused beyond recovery.TIME_LIMIT unless allow_large.
+FIT_SECONDS_PER_SAMPLE = 1.2e-3
+MARGIN_PROBE = 64
 
 
 # Grid levels per rotor: 9 (8 intervals over the box), fewer when 9^m nodes would exceed
@@ -358,6 +365,31 @@ def claim_blas_buffers() -> None:
     _blas_claimed = True
 
 
+def check_fit_time(
+    margin_seconds: float, samples: int, nodes: int, probe: int, allow_large: bool
+) -> float:
+    """Estimated seconds of a fit of `samples` (the margins of the samples and the surrogate's
+    `nodes`, from `margin_seconds` for the first `probe` samples, and the curve fits); a
+    ConfigError naming `samples` beyond recovery.TIME_LIMIT unless allow_large."""
+    per_margin = margin_seconds / max(probe, 1)
+    seconds = per_margin * (samples - probe + nodes) + FIT_SECONDS_PER_SAMPLE * samples
+    if seconds > recovery.TIME_LIMIT and not allow_large:
+        limit = recovery.duration_text(recovery.TIME_LIMIT)
+        raise ConfigError(
+            f"samples: {samples:,} samples take about {recovery.duration_text(seconds)} "
+            f"(margins {per_margin * 1e3:.2g} ms each, timed on {probe}; curve fits about "
+            f"{FIT_SECONDS_PER_SAMPLE * 1e3:g} ms each; limit {limit}); use fewer samples "
+            f"(about {_samples_within(per_margin, nodes):,} fit in {limit}), or pass "
+            "`allow_large` to run it anyway"
+        )
+    return seconds
+
+
+def _samples_within(per_margin: float, nodes: int) -> int:
+    budget = recovery.TIME_LIMIT - per_margin * nodes
+    return max(0, int(budget / (per_margin + FIT_SECONDS_PER_SAMPLE)) // 1000 * 1000)
+
+
 def fit_rho(
     margin: Callable[[np.ndarray], np.ndarray],
     rotors: int,
@@ -368,17 +400,27 @@ def fit_rho(
     clip: bool = True,
     folds: int = DEFAULT_FOLDS,
     grid_levels: int | None = None,
+    allow_large: bool = False,
     progress: Callable[[int], None] | None = None,
 ) -> FitResult:
     """Samples, exact margins (margin(k) for k: cases x m), the three paper families and the
-    multilinear surrogate. progress(count) is called as samples are evaluated."""
+    multilinear surrogate. progress(count) is called as samples are evaluated. The run's time
+    is estimated once the first MARGIN_PROBE margins are in (check_fit_time) and refused
+    beyond recovery.TIME_LIMIT unless allow_large."""
     samples = check_sampling(samples, folds)
     levels = resolve_grid_levels(rotors, grid_levels)
     claim_blas_buffers()
     rng = np.random.default_rng(seed)
     k = sample_health(rng, samples, rotors, k_range)
-    parts = []
-    for chunk in np.array_split(np.arange(samples), max(1, min(samples, 20))):
+    probe = min(samples, MARGIN_PROBE)
+    start = time.perf_counter()
+    parts = [np.asarray(margin(k[:probe]), float)]
+    check_fit_time(time.perf_counter() - start, samples, levels**rotors, probe, allow_large)
+    if progress is not None:
+        progress(probe)
+    for chunk in np.array_split(np.arange(probe, samples), max(1, min(samples - probe, 20))):
+        if not len(chunk):
+            continue
         parts.append(np.asarray(margin(k[chunk]), float))
         if progress is not None:
             progress(len(chunk))
@@ -466,6 +508,7 @@ def fit_airframe(
         clip=clip,
         folds=folds,
         grid_levels=levels,
+        allow_large=allow_large,
         progress=progress,
     )
     settings = {

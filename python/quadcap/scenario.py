@@ -126,7 +126,7 @@ def resolve_epsilon(config: Config) -> tuple[float, str]:
             raise ConfigError(f"{key}: {path} has epsilon = {value}, which cannot scale P")
         return value, str(path)
     t = a.trials
-    run = epsilon.measure_epsilon(config, t.trials, t.seed)
+    run = epsilon.measure_epsilon(config, t.trials, t.seed, name="assessment.epsilon_trials.trials")
     value = run.summary["epsilon"]
     if not value > 0.0:
         raise ConfigError("assessment.epsilon: measured 0 (no trial recovered); give a value")
