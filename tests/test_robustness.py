@@ -206,6 +206,21 @@ def cases() -> list[Case]:
         )
     )
     add(Case("out-name-300", ("simulate", "-o", "x" * 300 + ".h5"), "-o/--output"))
+    # An empty name selected the default silently (-o "" wrote <config>.h5, CONFIG "" the paper).
+    for id, args, expect in [
+        ("simulate-o", ("simulate", "-o", ""), "-o/--output: got an empty value"),
+        ("simulate-ulog", ("simulate", "--ulog", ""), "--ulog: got an empty value"),
+        ("simulate-config", ("simulate", ""), "CONFIG: got an empty value"),
+        ("epsilon-o", ("epsilon", "-o", ""), "-o/--output: got an empty value"),
+        ("fit-rho-o", ("fit-rho", "-o", ""), "-o/--output: got an empty value"),
+        ("fit-rho-plot", ("fit-rho", "--plot", ""), "--plot: got an empty value"),
+        ("plot-o", ("plot", "r.h5", "-o", ""), "-o/--output: got an empty value"),
+        ("report-results", ("report", ""), "RESULTS: got an empty value"),
+        ("replay-config", ("replay", "x.ulg", "--config", ""), "--config: got an empty value"),
+        ("export-csv", ("export", "r.h5", "--csv", ""), "--csv: got an empty value"),
+        ("copy-dest", ("config", "copy", "paper", ""), "DEST: got an empty value"),
+    ]:
+        add(Case(f"empty-{id}", args, expect))
     add(config_case("no-airframe", "sim: {dt: 0.001}\n", "airframe", "acai"))
     add(Case("config-missing", ("acai", "nope.yaml"), "nope.yaml"))
     add(Case("config-directory", ("acai", "d.yaml"), "d.yaml", setup=make_dirs("d.yaml")))

@@ -62,11 +62,26 @@ class _Command(click.Command):
         _outputs.clear()
         forget_inputs()
         try:
+            refuse_empty(self, ctx.params)
             return super().invoke(ctx)
         except ConfigError as exc:
             raise ConfigError(in_options(str(exc), self)) from exc
         except KeyboardInterrupt as exc:
             raise _Interrupted from exc
+
+
+def refuse_empty(command: click.Command, params: dict[str, Any]) -> None:
+    """An empty name (`-o ""`, `--config ""`, a CONFIG of ""): a ConfigError naming the
+    parameter, not the default the empty string would silently select."""
+    for param in command.params:
+        value = params.get(param.name or "")
+        if "" not in (value if isinstance(value, tuple) else (value,)):
+            continue
+        name = param.human_readable_name.strip("[]").rstrip(".")
+        if isinstance(param, click.Option):
+            name = "/".join(param.opts)
+        default = "" if param.required else " (or leave it out for its default)"
+        raise ConfigError(f"{name}: got an empty value; expected a non-empty one{default}")
 
 
 class _Cli(click.Group):
