@@ -221,6 +221,14 @@ def cases() -> list[Case]:
         ("copy-dest", ("config", "copy", "paper", ""), "DEST: got an empty value"),
     ]:
         add(Case(f"empty-{id}", args, expect))
+    # A trailing / names a folder: plot and report took Path(-o), which drops it, and wrote a
+    # file named after the folder; an existing folder is refused as every one-file output is.
+    sim = write_hdf5("r.h5", "simulation")
+    for command in ("plot", "report"):
+        add(Case(f"{command}-o-new-folder", (command, "r.h5", "-o", "new/"), "new/ ends in /",
+                 setup=sim))  # fmt: skip
+        add(Case(f"{command}-o-folder", (command, "r.h5", "-o", "figs/"), "figs is a directory",
+                 setup=lambda f, sim=sim: (sim(f), make_dirs("figs")(f))))  # fmt: skip
     add(config_case("no-airframe", "sim: {dt: 0.001}\n", "airframe", "acai"))
     add(Case("config-missing", ("acai", "nope.yaml"), "nope.yaml"))
     add(Case("config-directory", ("acai", "d.yaml"), "d.yaml", setup=make_dirs("d.yaml")))
@@ -1264,6 +1272,16 @@ def test_a_damaged_log_is_one_line(how, expect, flight_log, tmp_path):
                    tmp_path)  # fmt: skip
     assert how in one_line(proc, 2, expect)
     assert not (tmp_path / "r.h5").exists() and temporaries(tmp_path) == []
+
+
+def test_a_trailing_slash_is_a_folder_for_one_log_too(flight_log, tmp_path):
+    """replay LOG -o x/: a folder, as for several logs (written into when it exists, refused
+    when it does not), never a file named x."""
+    ulg = flight_log[0]
+    config = str(ulg.parent / "px.yaml")
+    proc = quadcap(["replay", str(ulg), "--config", config, "-o", "x/", "--quiet"], tmp_path)
+    one_line(proc, 2, "-o/--output: folder x/ does not exist")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_acai_of_16_rotors_needs_no_surrogate(tmp_path):

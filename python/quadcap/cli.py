@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import re
 import sys
 from collections.abc import Callable, Iterator
@@ -150,6 +151,15 @@ def read_config(config: str | None) -> Config:
     return named_config(config or DEFAULT_CONFIG)
 
 
+def one_file(output: str | None, option: str = "-o/--output") -> None:
+    """A single-file output named with a trailing / is a folder: refused, as check_output does,
+    before the command makes a Path of it (which drops the / and wrote a file named figs)."""
+    if output and output.endswith(("/", os.sep)):
+        from quadcap.formats.hdf5 import check_output
+
+        check_output(output, option)
+
+
 def output_path(output: str | None, default: str, force: bool, option: str = "-o/--output"):
     """The output file (default: `default` in the working directory), checked before any work:
     its folder must exist, and an existing file is replaced only with --force."""
@@ -245,6 +255,9 @@ def main() -> None:
     list`); an
     airframe alone is a complete config, every other key has a default (docs/config.md).
     The method is described in docs/method.md.
+
+    An output ending in / is a folder: replay and `config copy` write into it (it must exist),
+    the commands that write one named file refuse it.
     """
 
 
@@ -457,6 +470,7 @@ def plot(results: str, output: str | None, dpi: int, separate: bool, force: bool
     from quadcap.plotting import check_image_suffix, figure_paths, plot_results, results_kind
 
     results_kind(results)  # input before output: RESULTS must be a results file
+    one_file(output)
     out = Path(output) if output else Path(results).with_suffix(".png")
     check_image_suffix(out, "-o/--output")
     for path in figure_paths(out, separate):
@@ -557,6 +571,8 @@ def replay(
     cfg = read_config(config)
     rp.check_window(start, end)  # input before output
     paths = rp.expand_logs(list(logs))
+    if output and output.endswith(("/", os.sep)) and not Path(output).is_dir():
+        raise ConfigError(f"-o/--output: folder {output} does not exist")  # else a file named so
     outputs, table = rp.output_paths(paths, output, force)
     for path in (*outputs, table):
         claimed(path, "-o/--output")
@@ -627,6 +643,7 @@ def report_command(results: tuple[str, ...], output: str | None, force: bool) ->
     from quadcap import report
 
     files = report.expand_results(results)
+    one_file(output)
     out = Path(output) if output else report.default_output(files)
     report.check_outputs(files, out, force)
     for path in report.write_report(files, out):
