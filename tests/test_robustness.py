@@ -1246,6 +1246,9 @@ def damaged_csv(source: Path, folder: Path, how: str) -> Path:
         elif how == "nan-z" and "local_position" in path.name:
             for r in rows:
                 r[names.index("z")] = "nan"
+        elif how in ("inf-z-sparse", "nan-z-sparse") and "local_position" in path.name:
+            for r in rows[::7]:  # every 7th sample
+                r[names.index("z")] = how[:3]
         elif how == "header-only" and "land_detected" in path.name:
             rows = []
         elif how == "nan-rates" and "angular_velocity" in path.name:  # a block of NaN
@@ -1261,6 +1264,7 @@ def damaged_csv(source: Path, folder: Path, how: str) -> Path:
         ("jump", "rows"),
         ("burst", "median step"),
         ("nan-z", "vehicle_local_position"),
+        ("inf-z-sparse", "vehicle_local_position field z is infinite at"),
         ("header-only", "vehicle_land_detected"),
         ("nan-rates", "vehicle_angular_velocity field xyz[0] is not finite at"),
     ],
@@ -1272,6 +1276,18 @@ def test_a_damaged_log_is_one_line(how, expect, flight_log, tmp_path):
                    tmp_path)  # fmt: skip
     assert how in one_line(proc, 2, expect)
     assert not (tmp_path / "r.h5").exists() and temporaries(tmp_path) == []
+
+
+def test_sparse_nan_in_z_is_skipped(flight_log, tmp_path):
+    """NaN is PX4's mark of an invalid estimate: those samples are skipped, the clock
+    interpolates between the valid ones, and the replay completes (infinite ones are refused,
+    test_a_damaged_log_is_one_line)."""
+    _, csv = flight_log
+    log = damaged_csv(csv, tmp_path, "nan-z-sparse")
+    proc = quadcap(["replay", str(log), "--config", str(csv.parent / "px.yaml"), "-o", "r.h5",
+                    "--quiet"], tmp_path)  # fmt: skip
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert (tmp_path / "r.h5").exists() and temporaries(tmp_path) == []
 
 
 def test_a_trailing_slash_is_a_folder_for_one_log_too(flight_log, tmp_path):

@@ -344,10 +344,21 @@ def body_rates(log: RawLog, topic: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def vertical(log: RawLog) -> tuple[np.ndarray, np.ndarray]:
-    """(t, N x 2 [h, v_h]) from NED z and vz."""
+    """(t, N x 2 [h, v_h]) from NED z and vz. A NaN sample is skipped (PX4 publishes NaN while
+    its estimate is not valid, and the clock interpolates between valid ones); an infinite one
+    is damage, refused naming the log, topic, field and time."""
     columns = _topic(log, POSITION)
     zv = _columns(log, POSITION, columns, ["z", "vz"])
     t, zv = _ordered(_sample_time(columns), zv)
+    infinite = np.isinf(zv)
+    if infinite.any():
+        row = int(np.argmax(infinite.any(axis=1)))
+        name = ("z", "vz")[int(np.argmax(infinite[row]))]
+        raise ConfigError(
+            f"{log.path}: topic {POSITION} field {name} is infinite at {t[row]:.3f} s "
+            f"({int(infinite.any(axis=1).sum())} of {len(t)} samples; NaN, PX4's invalid "
+            "estimate, is skipped)"
+        )
     ok = np.all(np.isfinite(zv), axis=1)
     if not ok.any():
         raise ConfigError(f"{log.path}: topic {POSITION} has no sample with finite z and vz")
