@@ -1249,6 +1249,8 @@ def damaged_csv(source: Path, folder: Path, how: str) -> Path:
         elif how in ("inf-z-sparse", "nan-z-sparse") and "local_position" in path.name:
             for r in rows[::7]:  # every 7th sample
                 r[names.index("z")] = how[:3]
+        elif how == "inf-pwm" and "actuator_outputs" in path.name:  # one sample
+            rows[len(rows) // 2][names.index("output[1]")] = "inf"
         elif how == "header-only" and "land_detected" in path.name:
             rows = []
         elif how == "nan-rates" and "angular_velocity" in path.name:  # a block of NaN
@@ -1265,6 +1267,7 @@ def damaged_csv(source: Path, folder: Path, how: str) -> Path:
         ("burst", "median step"),
         ("nan-z", "vehicle_local_position"),
         ("inf-z-sparse", "vehicle_local_position field z is infinite at"),
+        ("inf-pwm", "actuator_outputs field output[1] is not finite at"),
         ("header-only", "vehicle_land_detected"),
         ("nan-rates", "vehicle_angular_velocity field xyz[0] is not finite at"),
     ],

@@ -713,6 +713,10 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     command = np.empty((n, m))
     for j, rotor in enumerate(settings.motors):
         command[:, rotor - 1] = held[:, j]
+    outputs_of = {rotor: j for j, rotor in enumerate(settings.motors)}
+    command_fields = [(command_topic, f"{base}[{outputs_of[r + 1]}]") for r in range(m)]
+    # NaN is a stopped motor; an infinite command is damage (clipped, it was full throttle).
+    check_finite(log, time, np.where(np.isinf(command), command, 0.0), command_fields)
 
     info: dict[str, Any] = {"model": settings.thrust.model}
     if command_topic == "actuator_outputs":
@@ -736,8 +740,7 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     states = [(ATTITUDE, "q")] * 3 + [(POSITION, "z")]
     states += [(rate_topic, f"{rate}[{i}]") for i in range(3)] + [(POSITION, "vz")]
     check_finite(log, time, x, states)
-    outputs_of = {rotor: j for j, rotor in enumerate(settings.motors)}
-    check_finite(log, time, f, [(command_topic, f"{base}[{outputs_of[r + 1]}]") for r in range(m)])
+    check_finite(log, time, f, command_fields)
     return FlightLog(
         time=time,
         dt=dt,
