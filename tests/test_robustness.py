@@ -1423,6 +1423,7 @@ DAMAGE = {
     "summary-crash-text": ("simulation", _summary(json.dumps({"crash_time": "soon"}))),
     "replay-summary-events": ("replay", _summary(json.dumps({"events": [1]}))),
     "replay-summary-spans": ("replay", _summary(json.dumps({"hover_infeasible": [[1]]}))),
+    "replay-smoothed-incomplete": ("replay", _drop("smoothed/rho_hat_fit")),
 }
 
 
@@ -1433,7 +1434,9 @@ def test_plot_refuses_a_damaged_results_file(damage, results_files, tmp_path):
     shutil.copy(results_files[kind], path)
     with h5py.File(path, "r+") as f:
         edit(f)
-    proc = quadcap(["plot", path.name], tmp_path)
-    one_line(proc, 2, f"{damage}.h5")
-    assert "damaged" in proc.stderr
-    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+    # report of a replay file read a smoothed series the reader had not checked (a KeyError)
+    for command in ("plot", "report") if kind == "replay" else ("plot",):
+        proc = quadcap([command, path.name], tmp_path)
+        one_line(proc, 2, f"{damage}.h5")
+        assert "damaged" in proc.stderr
+        assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]

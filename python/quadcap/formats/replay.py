@@ -128,6 +128,11 @@ def _is_span(s: Any) -> bool:
     return isinstance(s, list) and len(s) == 2 and all(_number(v) for v in s)
 
 
+# The smoothed estimate and its assessment (absent from a file of the causal estimate only).
+simulation.TOGETHER[KIND] = (
+    (SMOOTHED_X, SMOOTHED_D, SMOOTHED_K, SMOOTHED_K_STD, SMOOTHED_P, SMOOTHED_RHO_FIT,
+     SMOOTHED_RHO_EXACT),
+)  # fmt: skip
 simulation.LAYOUTS[KIND] = (
     (MEASURED_X, ESTIMATE_X, ESTIMATE_K, ESTIMATE_K_STD, COMMAND_F, P, RHO_FIT, RHO_EXACT),
     {

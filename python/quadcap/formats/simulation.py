@@ -280,6 +280,11 @@ LAYOUTS: dict[str, tuple[tuple[str, ...], dict[str, Check]]] = {
 }
 
 
+# By kind of file (formats.replay adds its own): series that are there together or not at all
+# (a reader that finds one of them uses the others).
+TOGETHER: dict[str, tuple[tuple[str, ...], ...]] = {}
+
+
 def _series(f: Any, required: tuple[str, ...]) -> tuple[dict[str, Any], dict[str, str]]:
     """The time series of a file by key, with their units, checked against the layout before
     anything is read: `required` present, each a numeric dataset with a row per `time` and the
@@ -320,6 +325,11 @@ def _series(f: Any, required: tuple[str, ...]) -> tuple[dict[str, Any], dict[str
     missing = [key for key in required if key not in datasets]
     if missing:
         raise hdf5.DamagedFile(f"no dataset {missing[0]}")
+    for together in TOGETHER.get(hdf5.text_attr(f, hdf5.KIND), ()):
+        found = [key for key in together if key in datasets]
+        if found and len(found) < len(together):
+            absent = next(key for key in together if key not in datasets)
+            raise hdf5.DamagedFile(f"no dataset {absent}, though {found[0]} is there")
     return datasets, units
 
 
