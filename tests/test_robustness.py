@@ -1121,6 +1121,26 @@ def test_blas_under_a_memory_limit_completes_or_is_one_line(megabytes, tmp_path)
     assert "OpenBLAS" not in proc.stderr, proc.stderr
 
 
+@pytest.mark.parametrize(
+    "args, megabytes",
+    [
+        (["acai", "octo", "--failures", "double"], 120),  # OpenBLAS's message at NumPy's load
+        (["simulate", "-o", "s.h5", "--quiet"], 200),  # SciPy's OpenBLAS spun as it loaded
+        (["plot", "sim.h5", "-o", "p.png"], 310),  # NumPy's first LAPACK call (matplotlib)
+        (["report", "sim.h5", "-o", "r.html"], 260),  # SIGSEGV in HDF5's H5AC_create
+    ],
+    ids=["acai-120MB", "simulate-200MB", "plot-310MB", "report-260MB"],
+)
+def test_every_command_under_a_tight_memory_limit_is_one_line(args, megabytes, results_files,
+                                                              tmp_path):  # fmt: skip
+    shutil.copy(results_files["simulation"], tmp_path / "sim.h5")
+    proc = quadcap(args, tmp_path, preexec_fn=limited(**{"as": megabytes * 1_000_000}))
+    assert "OpenBLAS" not in proc.stderr and proc.returncode >= 0, proc.stderr
+    if proc.returncode != 0:
+        one_line(proc, 1, "out of memory")
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["sim.h5"]
+
+
 def test_the_enumeration_guard_sees_the_memory_limit(tmp_path):
     proc = quadcap(["fit-rho", "octo-scenario", "--steps", "8", "--quiet"], tmp_path,
                    preexec_fn=limited(**{"as": MEMORY}))  # fmt: skip

@@ -30,6 +30,43 @@ import sys  # noqa: E402
 # thread, holding the GIL, so that no signal handler can run. Set before NumPy loads.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+
+def _address_space_left() -> float:
+    """Bytes this process may still map under RLIMIT_AS (`ulimit -v`); infinity without one."""
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if soft == resource.RLIM_INFINITY:
+            return float("inf")
+        with open("/proc/self/statm") as f:
+            return float(soft - int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE"))
+    except (ImportError, OSError, ValueError):  # pragma: no cover - not Linux
+        return float("inf")
+
+
+class _RoomForBlas:
+    """Refuses the first import of NumPy or SciPy (a MemoryError: the one 'out of memory' line)
+    when the address-space limit leaves less than they take: OpenBLAS's initialisation, run as
+    the library loads, takes a 32 MB buffer and, without room for it, retries for minutes
+    holding the GIL or prints its own message and exits (each library maps about 80 MB,
+    buffer included)."""
+
+    need = {"numpy": 100 << 20, "scipy": 100 << 20}
+
+    def find_spec(self, name: str, path: object = None, target: object = None) -> None:
+        need = self.need.pop(name, None)
+        if need is not None:
+            room = _address_space_left()
+            if room < need:
+                raise MemoryError(
+                    f"loading {name} needs about {need >> 20} MB of address space, "
+                    f"{max(room, 0) / 2**20:.0f} MB is left under the limit"
+                )
+
+
+sys.meta_path.insert(0, _RoomForBlas())  # type: ignore[arg-type]
+
 from quadcap import interrupt  # noqa: E402
 
 

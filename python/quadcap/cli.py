@@ -34,7 +34,7 @@ from quadcap.config import (
     named_config,
     reference_document,
 )
-from quadcap.schema import SEED_LIMIT, ConfigError, draw_seed, forget_inputs
+from quadcap.schema import SEED_LIMIT, ConfigError, claim_blas_buffer, draw_seed, forget_inputs
 
 DEFAULT_CONFIG = "paper"
 FAILURES = ("none", "single", "double")
@@ -64,6 +64,7 @@ class _Command(click.Command):
         forget_inputs()
         try:
             refuse_empty(self, ctx.params)
+            claim_blas_buffer()
             return super().invoke(ctx)
         except ConfigError as exc:
             raise ConfigError(in_options(str(exc), self)) from exc

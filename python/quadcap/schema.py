@@ -149,6 +149,29 @@ def address_space_left() -> float:
     return float(soft - mapped)
 
 
+# OpenBLAS (NumPy's) takes a 32 MB work buffer on its first LAPACK call and keeps it; without
+# room for it under an address-space limit it prints its own message and exits, or retries
+# for minutes holding the GIL (matplotlib's transforms in plot at 300 MB).
+BLAS_BUFFER_BYTES = 40 << 20
+_blas_claimed = False
+
+
+def claim_blas_buffer() -> None:
+    """NumPy's OpenBLAS work buffer, taken now (once per process), or MemoryError when the
+    address-space limit leaves no room for it (commands call this before any work)."""
+    global _blas_claimed
+    if _blas_claimed:
+        return
+    room = address_space_left()
+    if room < BLAS_BUFFER_BYTES:
+        raise MemoryError(
+            f"NumPy's BLAS needs about {BLAS_BUFFER_BYTES >> 20} MB of work space, "
+            f"{max(room, 0) / 2**20:.0f} MB is left under the address-space limit"
+        )
+    np.linalg.solve(np.eye(2), np.ones(2))
+    _blas_claimed = True
+
+
 def describe(value: Any) -> str:
     """A short repr for error messages (long values are cut)."""
     if isinstance(value, (list, tuple)) and len(value) > 8:

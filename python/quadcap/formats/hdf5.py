@@ -30,7 +30,14 @@ import h5py
 import numpy as np
 
 from quadcap import interrupt
-from quadcap.schema import ConfigError, describe, is_input, package_version, reads
+from quadcap.schema import (
+    ConfigError,
+    address_space_left,
+    describe,
+    is_input,
+    package_version,
+    reads,
+)
 
 KIND = "kind"
 TIME = "time"
@@ -319,11 +326,28 @@ def check_written() -> None:
             raise raw.error
 
 
+# Address space an HDF5 file's opening needs: HDF5 1.14's metadata cache (H5AC_create) does not
+# check an allocation and dies by SIGSEGV when it fails (report of a replay file at 260 MB).
+HDF5_ROOM = 12 << 20
+
+
+def room_for_hdf5(path: str | Path) -> None:
+    """MemoryError (the one 'out of memory' line) when the address-space limit leaves less than
+    HDF5_ROOM to open `path`."""
+    room = address_space_left()
+    if room < HDF5_ROOM:
+        raise MemoryError(
+            f"opening {path} needs about {HDF5_ROOM >> 20} MB of address space, "
+            f"{max(room, 0) / 2**20:.0f} MB is left under the limit"
+        )
+
+
 @contextlib.contextmanager
 def create(
     path: str | Path, kind: str, *, config_text: str, seed: int | None
 ) -> Iterator[h5py.File]:
     """A new results file of `kind` with the root attributes, written atomically."""
+    room_for_hdf5(path)
     with atomic_path(path) as tmp:
         raw = _Guarded(tmp, "r+b")
         _writing.append(raw)
@@ -487,6 +511,7 @@ def open_results(path: str | Path, kinds: Sequence[str], option: str) -> Iterato
     if path.exists() and not path.is_file():  # HDF5 would wait on a pipe for a writer
         raise ConfigError(f"{option}: {path}: not a regular file, expected a results file")
     reads(path)
+    room_for_hdf5(path)
     try:
         f = h5py.File(path, "r")
     except (OSError, ValueError) as exc:
