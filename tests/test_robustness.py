@@ -1201,6 +1201,26 @@ def test_a_signal_ends_a_run_blocked_on_a_full_stdout(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.h5"]
 
 
+SWALLOWED = """
+import os, signal, weakref
+from quadcap import interrupt
+interrupt.install()
+class Held: pass
+held = Held()
+# importlib's module-lock clean-up is such a callback: a signal landing in it was printed as
+# "Exception ignored" and forgotten, and epsilon then ran to the end and exited 0
+ref = weakref.ref(held, lambda _: os.kill(os.getpid(), signal.SIGINT))
+del held
+print(interrupt.swallowed())
+"""
+
+
+def test_a_signal_python_cannot_raise_is_kept_quietly(tmp_path):
+    proc = subprocess.run([sys.executable, "-c", SWALLOWED], capture_output=True, text=True,
+                          timeout=LIMIT_BOUND, cwd=tmp_path)  # fmt: skip
+    assert proc.stdout.strip() == "True" and proc.stderr == "", proc.stderr
+
+
 def test_sighup_is_an_interruption(tmp_path):
     (tmp_path / "long.yaml").write_text(
         "airframe: {preset: paper}\nsim: {duration: 2000}\nassessment: {epsilon: 0.4, N: 4}\n"

@@ -75,6 +75,8 @@ def run() -> None:
     try:
         from quadcap.cli import main
 
+        if interrupt.swallowed():  # a signal in the imports a library swallowed (the CLI's
+            raise KeyboardInterrupt  # own install would forget it)
         main()
     except SystemExit as exc:
         if exc.code == interrupt.EXIT_CODE:

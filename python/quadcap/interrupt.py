@@ -94,9 +94,21 @@ def install() -> None:
     _held.update(depth=0, pending=False, received=False)
     for sig in SIGNALS:
         signal.signal(sig, _on_signal)
+    sys.unraisablehook = _unraisable
     # matplotlib's warning when a signal broke its import of Axes3D (`swallowed`): the
     # interruption is reported instead (quadcap draws nothing in 3-D).
     warnings.filterwarnings("ignore", message="Unable to import Axes3D", category=UserWarning)
+
+
+def _unraisable(info: Any) -> None:
+    """Our KeyboardInterrupt raised where Python cannot propagate it (a weakref callback, such
+    as importlib's module-lock clean-up while a signal lands in an import) is not printed as
+    "Exception ignored": it is `received`, and acted on at the commit or the command's end.
+    Anything else is reported as Python reports it."""
+    if isinstance(info.exc_value, KeyboardInterrupt):
+        _held["received"] = True
+        return
+    sys.__unraisablehook__(info)
 
 
 def by_signal(exc: BaseException) -> bool:
