@@ -18,7 +18,7 @@ LONG_SIM = "airframe: {preset: paper}\nsim: {duration: 2000}\nassessment: {epsil
 # Each runs far longer than the start-up delay: a 2e6-trial Monte Carlo (minutes), a 2e6-step
 # simulation (about 3 s), rho_T up to N = 40 (hours), the hexacopter's facet table and its margins.
 RUNS = {
-    "epsilon": ["epsilon", "--trials", "2000000", "--quiet"],
+    "epsilon": ["epsilon", "--trials", "2000000", "--allow-large", "--quiet"],
     "simulate": ["simulate", "long.yaml", "--quiet"],
     "rho-convergence": ["rho-convergence", "--max-steps", "40", "--allow-large", "--quiet"],
     "fit-rho": ["fit-rho", "hexa-pnpnpn", "--quiet", "-o", "fit.h5"],

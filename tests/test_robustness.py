@@ -881,7 +881,7 @@ def test_runaway_samples_and_trials_are_refused_with_their_estimate(args, config
     assert time.monotonic() - start < 30, "the estimate must come before the work"
     assert "limit 5 min" in line
     assert ("pass --allow-large" in line) == (config is None), line
-    assert "quadcap epsilon --allow-large" in line or config is None, line
+    assert "`quadcap epsilon` and give assessment.epsilon_file" in line or config is None, line
     assert sorted(p.name for p in tmp_path.iterdir()) == (["c.yaml"] if config else [])
 
 

@@ -259,8 +259,7 @@ def check_trial_time(
         how = (
             "or pass `allow_large` to run it anyway"
             if "." not in name
-            else "or measure it with `quadcap epsilon --allow-large` and give "
-            "assessment.epsilon_file"
+            else "or measure epsilon once with `quadcap epsilon` and give assessment.epsilon_file"
         )
         raise ConfigError(
             f"{name}: {trials:,} trials take about {recovery.duration_text(seconds)} on "

@@ -232,12 +232,15 @@ def check_number(
 def _yaml_11_number(text: str) -> float | None:
     """The number YAML 1.1 reads in text that YAML 1.2 leaves text (1_000, 0b11, 1:30: base 60,
     90), or None."""
-    try:
+    try:  # ValueError: an integer of more digits than Python converts (sys.get_int_max_str_digits)
         value = yaml.load(text, Loader=yaml.SafeLoader)  # noqa: S506 - a safe loader
-    except yaml.YAMLError:
+    except (yaml.YAMLError, ValueError):
         value = None
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an int beyond every float
+            return None
     return None
 
 
