@@ -221,6 +221,16 @@ def cases() -> list[Case]:
         ("copy-dest", ("config", "copy", "paper", ""), "DEST: got an empty value"),
     ]:
         add(Case(f"empty-{id}", args, expect))
+    # "-" made a file named "-"; a newline in a name made a file and a message of two lines.
+    for id, args, expect in [
+        ("simulate-o-dash", ("simulate", "-o", "-"), "-o/--output: got '-' (standard input"),
+        ("epsilon-o-dash", ("epsilon", "-o", "-"), "-o/--output: got '-'"),
+        ("config-dash", ("acai", "-"), "CONFIG: got '-'"),
+        ("simulate-o-newline", ("simulate", "-o", "a\nb.h5"), "'a\\nb.h5', which holds a control"),
+        ("fit-rho-o-escape", ("fit-rho", "-o", "\x1b[31m.h5"), "-o/--output: got '\\x1b[31m.h5'"),
+        ("replay-config-tab", ("replay", "x.ulg", "--config", "a\tb"), "--config: got 'a\\tb'"),
+    ]:
+        add(Case(f"odd-name-{id}", args, expect))
     # A trailing / names a folder: plot and report took Path(-o), which drops it, and wrote a
     # file named after the folder; an existing folder is refused as every one-file output is.
     sim = write_hdf5("r.h5", "simulation")

@@ -34,7 +34,14 @@ from quadcap.config import (
     named_config,
     reference_document,
 )
-from quadcap.schema import SEED_LIMIT, ConfigError, claim_blas_buffer, draw_seed, forget_inputs
+from quadcap.schema import (
+    SEED_LIMIT,
+    ConfigError,
+    claim_blas_buffer,
+    describe,
+    draw_seed,
+    forget_inputs,
+)
 
 DEFAULT_CONFIG = "paper"
 FAILURES = ("none", "single", "double")
@@ -63,7 +70,7 @@ class _Command(click.Command):
         _outputs.clear()
         forget_inputs()
         try:
-            refuse_empty(self, ctx.params)
+            refuse_odd_names(self, ctx.params)
             claim_blas_buffer()
             return super().invoke(ctx)
         except ConfigError as exc:
@@ -72,18 +79,33 @@ class _Command(click.Command):
             raise _Interrupted from exc
 
 
-def refuse_empty(command: click.Command, params: dict[str, Any]) -> None:
-    """An empty name (`-o ""`, `--config ""`, a CONFIG of ""): a ConfigError naming the
-    parameter, not the default the empty string would silently select."""
+def refuse_odd_names(command: click.Command, params: dict[str, Any]) -> None:
+    """A name no file or address has, as a ConfigError naming the parameter: an empty one
+    (`-o ""`, `--config ""`, a CONFIG of "", which would silently select the default), "-"
+    (standard input or output, which no command reads or writes: its files are HDF5, PNG and
+    HTML; it made a file named "-"), and one with a control character (a newline made a file
+    named over two lines, and two-line messages)."""
     for param in command.params:
         value = params.get(param.name or "")
-        if "" not in (value if isinstance(value, tuple) else (value,)):
-            continue
-        name = param.human_readable_name.strip("[]").rstrip(".")
-        if isinstance(param, click.Option):
-            name = "/".join(param.opts)
-        default = "" if param.required else " (or leave it out for its default)"
-        raise ConfigError(f"{name}: got an empty value; expected a non-empty one{default}")
+        for text in value if isinstance(value, tuple) else (value,):
+            if not isinstance(text, str):
+                continue
+            name = param.human_readable_name.strip("[]").rstrip(".")
+            if isinstance(param, click.Option):
+                name = "/".join(param.opts)
+            if text == "":
+                default = "" if param.required else " (or leave it out for its default)"
+                raise ConfigError(f"{name}: got an empty value; expected a non-empty one{default}")
+            if text == "-":
+                raise ConfigError(
+                    f"{name}: got '-' (standard input or output), which quadcap does not use; "
+                    "expected a file name"
+                )
+            if any(ord(c) < 32 or ord(c) == 127 for c in text):
+                raise ConfigError(
+                    f"{name}: got {describe(text)}, which holds a control character; expected a "
+                    "name without one"
+                )
 
 
 class _Cli(click.Group):
