@@ -1303,6 +1303,8 @@ def damaged_csv(source: Path, folder: Path, how: str) -> Path:
             rows[len(rows) // 2][names.index("output[1]")] = "inf"
         elif how == "header-only" and "land_detected" in path.name:
             rows = []
+        elif how == "rate-1e30" and "angular_velocity" in path.name:  # one flipped sample
+            rows[len(rows) // 2][names.index("xyz[0]")] = "1e30"
         elif how == "nan-rates" and "angular_velocity" in path.name:  # a block of NaN
             for r in rows[len(rows) // 3 : len(rows) // 2]:
                 r[names.index("xyz[0]")] = "nan"
@@ -1320,6 +1322,7 @@ def damaged_csv(source: Path, folder: Path, how: str) -> Path:
         ("inf-pwm", "actuator_outputs field output[1] is not finite at"),
         ("header-only", "vehicle_land_detected"),
         ("nan-rates", "vehicle_angular_velocity field xyz[0] is not finite at"),
+        ("rate-1e30", "vehicle_angular_velocity field xyz[0] is 1e+30 rad/s at"),
     ],
 )
 def test_a_damaged_log_is_one_line(how, expect, flight_log, tmp_path):
@@ -1329,6 +1332,29 @@ def test_a_damaged_log_is_one_line(how, expect, flight_log, tmp_path):
                    tmp_path)  # fmt: skip
     assert how in one_line(proc, 2, expect)
     assert not (tmp_path / "r.h5").exists() and temporaries(tmp_path) == []
+
+
+@pytest.mark.parametrize(
+    "how, expect",
+    [
+        ("char", "parameter 'COM_CPU_M' holds '\\x00\\x00B', not a number"),
+        ("bytes", "parameter 'CPU_MX' holds b'\\x00\\x00\\xb4B', not a number"),
+        ("header", "not a readable ULog file"),
+    ],
+)
+def test_a_damaged_ulog_is_one_line_and_no_warning(how, expect, tmp_path, monkeypatch):
+    """A parameter whose type field is damaged (a float read as text or bytes: a traceback from
+    float()), and a file pyulog cannot parse (it left its handle open: a ResourceWarning with
+    warnings shown). The key keeps its length, so the file's layout holds."""
+    data = RFLYMAD_LOG.read_bytes()
+    key = {"char": b"char[4] COM_CPU_M", "bytes": b"uint8_t[4] CPU_MX"}.get(how)
+    damaged = data.replace(b"float COM_CPU_MAX", key, 1) if key else data[:5]
+    (tmp_path / "d.ulg").write_bytes(damaged)
+    monkeypatch.setenv("PYTHONWARNINGS", "default")
+    proc = quadcap(["replay", "d.ulg", "--config", "rflymad-hil", "-o", "r.h5"], tmp_path)
+    assert "Warning" not in proc.stderr, proc.stderr
+    one_line(proc, 2, expect)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.ulg"]
 
 
 def test_sparse_nan_in_z_is_skipped(flight_log, tmp_path):

@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import numbers
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -34,7 +35,7 @@ import numpy as np
 from pyulog import ULog
 
 from quadcap.config import COMMAND_TOPICS, RATE_TOPICS, LogSettings, ThrustModel
-from quadcap.schema import ConfigError, memory_limit
+from quadcap.schema import ConfigError, describe, memory_limit
 from quadcap.variants import THRUST_MODELS
 
 ATTITUDE = "vehicle_attitude"
@@ -149,13 +150,17 @@ def release_name(value: Any) -> str | None:
 
 
 def read_ulog(path: Path) -> RawLog:
+    # pyulog opens a named file and leaves it open when it cannot parse it (a ResourceWarning):
+    # it reads this handle, which is closed either way.
     try:
-        ulog = _quiet(ULog, str(path), list(TOPICS), True)
+        with open(path, "rb") as handle:
+            ulog = _quiet(ULog, handle, list(TOPICS), True)
     except Exception as exc:  # pyulog raises several types for files it cannot parse
         raise ConfigError(f"{path}: not a readable ULog file ({exc})") from None
     topics: dict[tuple[str, int], dict[str, np.ndarray]] = {}
     for d in ulog.data_list:
-        columns = {k: np.asarray(v, dtype=float) for k, v in d.data.items()}
+        with np.errstate(invalid="ignore"):  # a damaged field's bits cast to NaN, checked later
+            columns = {k: np.asarray(v, dtype=float) for k, v in d.data.items()}
         if len(columns.get("timestamp", ())) > 0:
             topics[(d.name, int(d.multi_id))] = columns
     info = ulog.msg_info_dict
@@ -171,7 +176,14 @@ def read_ulog(path: Path) -> RawLog:
         "start_timestamp_us": int(ulog.start_timestamp),
         "truncated": bool(ulog.file_corruption),
     }
-    parameters = {str(k): float(v) for k, v in ulog.initial_parameters.items()}
+    parameters: dict[str, float] = {}
+    for name, value in ulog.initial_parameters.items():
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):  # a damaged type field
+            raise ConfigError(
+                f"{path}: damaged ULog file: parameter {describe(name)} holds "
+                f"{describe(value)}, not a number"
+            )
+        parameters[str(name)] = float(value)
     return RawLog(path, topics, parameters, identity)
 
 
@@ -336,11 +348,28 @@ def attitude(log: RawLog) -> tuple[np.ndarray, np.ndarray]:
     return t, angles
 
 
+# rad/s: 4000 deg/s, the widest full scale of the gyros PX4 drives (most are set to 2000 deg/s)
+RATE_FULL_SCALE = math.radians(4000.0)
+
+
 def body_rates(log: RawLog, topic: str) -> tuple[np.ndarray, np.ndarray]:
+    """(t, N x 3 body rates); a rate beyond any gyro's full scale (RATE_FULL_SCALE) cannot have
+    been measured and is damage, refused naming the log, topic, field and time (a bit flip made
+    one 7e33 rad/s, and the filter's estimate NaN)."""
     columns = log.topics[(topic, 0)]
     base = RATE_FIELDS[topic]
-    rates = _columns(log, topic, columns, [f"{base}[{i}]" for i in range(3)])
-    return _ordered(_sample_time(columns), rates)
+    names = [f"{base}[{i}]" for i in range(3)]
+    t, rates = _ordered(_sample_time(columns), _columns(log, topic, columns, names))
+    beyond = np.abs(rates) > RATE_FULL_SCALE  # NaN compares False: check_finite names it
+    if beyond.any():
+        row = int(np.argmax(beyond.any(axis=1)))
+        column = int(np.argmax(beyond[row]))
+        raise ConfigError(
+            f"{log.path}: topic {topic} field {names[column]} is {rates[row, column]:.3g} rad/s "
+            f"at {t[row]:.3f} s, beyond any gyro's full scale ({RATE_FULL_SCALE:.1f} rad/s, "
+            f"4000 deg/s; {int(beyond.any(axis=1).sum())} of {len(t)} samples)"
+        )
+    return t, rates
 
 
 def vertical(log: RawLog) -> tuple[np.ndarray, np.ndarray]:
