@@ -95,6 +95,14 @@ def _flip_metadata(path: Path) -> None:
     path.write_bytes(bytes(data))
 
 
+def _bad_group_table(path: Path) -> None:
+    """Every symbol-table node's signature ("SNOD", the groups' tables in the layout h5py writes
+    by default) spoilt: HDF5 then fails a group's lookup, which h5py raises as RuntimeError."""
+    data = path.read_bytes()
+    assert b"SNOD" in data
+    path.write_bytes(data.replace(b"SNOD", b"XNOD"))
+
+
 def _edit(change: Callable[[h5py.File], None]) -> Callable[[Path], None]:
     def apply(path: Path) -> None:
         with h5py.File(path, "r+") as f:
@@ -152,6 +160,8 @@ DAMAGE: dict[str, tuple[str, Callable[[Path], None], str]] = {
     # (kind of file, damage, what the line says)
     "simulation-flipped-metadata": ("simulation", _flip_metadata, "damaged"),
     "replay-flipped-metadata": ("replay", _flip_metadata, "damaged"),
+    "simulation-bad-group-table": ("simulation", _bad_group_table, "bad symbol table"),
+    "replay-bad-group-table": ("replay", _bad_group_table, "bad symbol table"),
     "compound-time": ("simulation", _swap("time", _compound), "time"),
     "zero-rows": ("simulation", _edit(_zero_rows), "no rows"),
     "nan-time": ("simulation", _edit(_nan_time), "time is not finite at row 5"),

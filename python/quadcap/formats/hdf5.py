@@ -528,7 +528,10 @@ def open_results(path: str | Path, kinds: Sequence[str], option: str) -> Iterato
                 f"(kind {describe(kind)})"
             )
         try:
-            _hard_links_only(f)
+            try:
+                _hard_links_only(f)
+            except RuntimeError as exc:  # h5py's for a damaged group table ("bad symbol table")
+                raise DamagedFile(str(exc)) from None
             yield f
         except (DamagedFile, OSError) as exc:
             raise ConfigError(
