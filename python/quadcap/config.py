@@ -265,9 +265,31 @@ def parse_airframe(data: Any, path: str = "airframe") -> Airframe:
     defaults = v["rotor_defaults"].values
     rotors = tuple(_rotor(r, defaults, f"{path}.rotors[{i}]") for i, r in enumerate(items))
     inertia = v["inertia"]
-    return Airframe(
+    airframe = Airframe(
         v["name"], v["mass"], v["gravity"], (inertia[0], inertia[1], inertia[2]), rotors
     )
+    _check_model_finite(airframe, path)
+    return airframe
+
+
+def _check_model_finite(af: Airframe, path: str) -> None:
+    """A value finite by itself can still overflow the model (docs/method.md §3): m g and 1/m
+    enter G(x) and B(x), 1/J the moments, the rotors' arm, k_mu and f_max B_f and its bounds
+    (a mass of 1e308 kg or 1e-320 kg was a C++ "G: must be finite" traceback)."""
+    with np.errstate(all="ignore"):
+        weight = np.float64(af.mass) * af.gravity
+        checks = [
+            ("mass", af.mass, [weight, 1.0 / np.float64(af.mass)]),
+            ("gravity", af.gravity, [weight]),
+            ("inertia", [float(j) for j in af.inertia], [1.0 / np.asarray(af.inertia, float)]),
+            ("rotors", "their arm, k_mu and f_max", [af.B_f, af.B_f * af.f_max, af.f_min]),
+        ]
+    for key, value, derived in checks:
+        if not all(np.isfinite(d).all() for d in derived):
+            raise ConfigError(
+                f"{path}.{key}: {describe(value)} overflows the hover model (m g, 1/m, 1/J or "
+                "B_f f is not finite); expected a vehicle of finite scale"
+            )
 
 
 def airframe_preset(name: str) -> Airframe:
