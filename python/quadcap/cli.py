@@ -9,6 +9,7 @@ running command.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import re
@@ -133,6 +134,9 @@ class _Cli(click.Group):
             if isinstance(exc, ConfigError):  # bad input; any other error is a bug: traceback
                 click.echo(f"quadcap: error: {exc}", err=True)
                 sys.exit(2)
+            if isinstance(exc, OSError) and exc.errno == errno.ENOMEM:  # e.g. a lazy import's
+                click.echo(f"quadcap: error: out of memory ({os_error(exc)})", err=True)  # mmap
+                sys.exit(1)
             if isinstance(exc, OSError):  # e.g. the disk filled up while writing
                 click.echo(f"quadcap: error: {os_error(exc)}", err=True)
                 sys.exit(1)
