@@ -1361,6 +1361,18 @@ def test_a_damaged_ulog_is_one_line_and_no_warning(how, expect, tmp_path, monkey
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.ulg"]
 
 
+def test_a_diverging_filter_is_a_crash_without_warnings(tmp_path):
+    """A measurement variance of 1e-320 drives the filter's estimate beyond floating point: the
+    run is a crash at its time, as a diverging simulation is reported, and the summary's
+    diagnosis of the huge d before it said nothing on stderr (a NumPy overflow warning in the
+    spread of d_hat, diagnosis.faulty_rotors)."""
+    text = "airframe: {preset: paper}\nsim: {duration: 0.3}\nestimator: {R: 1.0e-320}\n"
+    (tmp_path / "c.yaml").write_text(text)
+    proc = quadcap(["simulate", "c.yaml", "--quiet", "-o", "s.h5"], tmp_path)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert "(non-finite estimate)" in proc.stdout, proc.stdout
+
+
 def test_sparse_nan_in_z_is_skipped(flight_log, tmp_path):
     """NaN is PX4's mark of an invalid estimate: those samples are skipped, the clock
     interpolates between the valid ones, and the replay completes (infinite ones are refused,

@@ -434,8 +434,14 @@ def faulty_rotors(bf: np.ndarray, d: np.ndarray, f: np.ndarray, z: float) -> lis
     """The sparsest sets of rotors (1-based; [[]]: none needed) that explain the mean of the
     fault vectors d (rows x 4) under the mean commands f (rows x m), to within z standard
     deviations of d's scatter over those rows: sparsest_explanations with
-    A = B_f diag(mean f)."""
-    sets = sparsest_explanations(bf * f.mean(axis=0), d.mean(axis=0), z * d.std(axis=0))
+    A = B_f diag(mean f). A diverging estimate (d beyond what its mean and spread can hold in
+    floating point, as in the rows before a simulation's "non-finite estimate" crash) explains
+    nothing: []."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        a, mean, spread = bf * f.mean(axis=0), d.mean(axis=0), z * d.std(axis=0)
+    if not (np.isfinite(a).all() and np.isfinite(mean).all() and np.isfinite(spread).all()):
+        return []
+    sets = sparsest_explanations(a, mean, spread)
     return [[i + 1 for i in s] for s in sets]
 
 
