@@ -71,8 +71,8 @@ from quadcap import interrupt  # noqa: E402
 
 
 def run() -> None:
-    interrupt.install()
     try:
+        interrupt.install()  # its handlers raise KeyboardInterrupt from their first line on
         from quadcap.cli import main
 
         if interrupt.swallowed():  # a signal in the imports a library swallowed (the CLI's
