@@ -45,7 +45,7 @@ from quadcap.config import (
     measure_units,
 )
 from quadcap.formats import fit as fit_format
-from quadcap.schema import ConfigError, address_space_left, check_number
+from quadcap.schema import ConfigError, check_number, claim_work_space
 
 PAPER_FAMILIES = tuple(FIT_COEFFICIENTS)
 FORMULAS = {
@@ -345,24 +345,14 @@ def check_sampling(samples: int, folds: int) -> int:
     return samples
 
 
-_blas_claimed = False
-
-
 def claim_blas_buffers() -> None:
-    """NumPy's and SciPy's OpenBLAS work buffers (BLAS_BUFFERS_BYTES), taken now (once per
-    process), or MemoryError when the address-space limit leaves no room for them."""
-    global _blas_claimed
-    if _blas_claimed:
-        return
-    room = address_space_left()
-    if room < BLAS_BUFFERS_BYTES:
-        raise MemoryError(
-            f"the fits need about {BLAS_BUFFERS_BYTES / 2**20:.0f} MB of BLAS work space, "
-            f"{max(room, 0) / 2**20:.0f} MB is left under the address-space limit"
-        )
-    np.linalg.solve(np.eye(2), np.ones(2))
-    scipy.linalg.lapack.dtrtri(np.eye(2))
-    _blas_claimed = True
+    """NumPy's and SciPy's OpenBLAS work buffers (BLAS_BUFFERS_BYTES), taken now."""
+
+    def take() -> None:
+        np.linalg.solve(np.eye(2), np.ones(2))
+        scipy.linalg.lapack.dtrtri(np.eye(2))
+
+    claim_work_space("the fits' BLAS (NumPy's and SciPy's)", BLAS_BUFFERS_BYTES, take)
 
 
 def check_fit_time(

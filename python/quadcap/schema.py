@@ -153,23 +153,29 @@ def address_space_left() -> float:
 # room for it under an address-space limit it prints its own message and exits, or retries
 # for minutes holding the GIL (matplotlib's transforms in plot at 300 MB).
 BLAS_BUFFER_BYTES = 40 << 20
-_blas_claimed = False
+_claimed: set[str] = set()
+
+
+def claim_work_space(what: str, need: int, take: Callable[[], object]) -> None:
+    """Takes a library's work space now, once per process and `what`, by calling `take`; a
+    MemoryError naming `what` when the address-space limit leaves less than `need` bytes."""
+    if what in _claimed:
+        return
+    room = address_space_left()
+    if room < need:
+        raise MemoryError(
+            f"{what} needs about {need >> 20} MB of work space, "
+            f"{max(room, 0) / 2**20:.0f} MB is left under the address-space limit"
+        )
+    take()
+    _claimed.add(what)
 
 
 def claim_blas_buffer() -> None:
-    """NumPy's OpenBLAS work buffer, taken now (once per process), or MemoryError when the
-    address-space limit leaves no room for it (commands call this before any work)."""
-    global _blas_claimed
-    if _blas_claimed:
-        return
-    room = address_space_left()
-    if room < BLAS_BUFFER_BYTES:
-        raise MemoryError(
-            f"NumPy's BLAS needs about {BLAS_BUFFER_BYTES >> 20} MB of work space, "
-            f"{max(room, 0) / 2**20:.0f} MB is left under the address-space limit"
-        )
-    np.linalg.solve(np.eye(2), np.ones(2))
-    _blas_claimed = True
+    """NumPy's OpenBLAS work buffer, taken now (commands call this before any work)."""
+    claim_work_space(
+        "NumPy's BLAS", BLAS_BUFFER_BYTES, lambda: np.linalg.solve(np.eye(2), np.ones(2))
+    )
 
 
 def describe(value: Any) -> str:
