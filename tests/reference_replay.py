@@ -13,10 +13,10 @@ from quadcap import replay
 from quadcap.formats import replay as fmt
 from quadcap.scenario import Plan
 from quadcap.specs import per_step_tuning
-from reference_loop import Reference, jacobian
+from reference_loop import Reference, jacobian, wrap
 from scipy.linalg import sqrtm
 
-KEYS = ("x_hat", "d_hat", "k_hat", "k_std", "P", "rho_fit", "rho_exact")
+KEYS = ("x_hat", "d_hat", "k_hat", "k_std", "P", "rho_fit", "rho_exact", "x_error")
 
 
 def transition(ref: Reference, xa: np.ndarray, u_c: np.ndarray, dt: float) -> np.ndarray:
@@ -125,12 +125,14 @@ def replay_reference(
             given = np.isfinite(reference[i])
             x_ref[given] = reference[i][given]
         ref.x_ref = x_ref
-        return ref.assess(xa, k_hat)
+        error = xa[:8] - x_ref  # what P measures against its ball, yaw wrapped
+        error[2] = wrap(error[2])
+        return (*ref.assess(xa, k_hat), error)
 
     xa = np.concatenate([measured[0], np.zeros(4)])
     p = ref.p0.copy()
     k_hat = np.ones(ref.m)
-    cap, rho_fit, rho_exact = assess(xa, k_hat, 0)
+    assessed = assess(xa, k_hat, 0)
     std = np.full(ref.m, np.nan)
     rec: dict[str, list] = {k: [] for k in KEYS}
     innovation = np.full((n, 8), np.nan)
@@ -138,7 +140,7 @@ def replay_reference(
     covs = []
     drift = np.zeros((n, 4))
     for i in range(n):
-        for key, v in zip(KEYS, (xa[:8], xa[8:], k_hat, std, cap, rho_fit, rho_exact), strict=True):
+        for key, v in zip(KEYS, (xa[:8], xa[8:], k_hat, std, *assessed), strict=True):
             rec[key].append(np.copy(v))
         covs.append(p)
         if i + 1 == n:
@@ -152,7 +154,7 @@ def replay_reference(
         xa, p = ref.ekf_update(xa, p, measured[i + 1])
         k_hat = ref.rotor_health(k_hat, xa[8:], thrust[i], p[8:, 8:])
         std = k_std(ref, p[8:, 8:], thrust[i])
-        cap, rho_fit, rho_exact = assess(xa, k_hat, i + 1)
+        assessed = assess(xa, k_hat, i + 1)
     out = {k: np.array(v) for k, v in rec.items()}
     out["innovation"], out["innovation_variance"] = innovation, variance
     out["cov"], out["drift"] = np.array(covs), drift

@@ -268,3 +268,47 @@ def test_change_walk_frees_a_rotor_only_at_its_change_points():
     assert np.all(walk[quiet, 0] == diagnosis.SEGMENT_WALK)  # a steady command: the floor
     # the window of row 1550 holds the whole 2 N ramp: (loss 0.5 x 2 N)^2 over the walk's variance
     assert walk[1550, 0] == pytest.approx((0.5 * 2.0) ** 2 / (rotor_walk * rows))
+
+
+def test_capability_shortfall_names_the_cause_and_times_it():
+    """P = 0 counted by cause on a constructed clock (50 Hz, 10 s): a 7.8 Hz roll-rate swing
+    of 0.8 rad/s leaves a ball of radius 0.5 for part of each period in the first 4 s (the
+    state), rho_hat <= 0 for 1 s (the margin, whatever the state), and an unassessed second
+    that does not count. P is 0 on both, and the least P is placed where there is no ball,
+    at its least radius; without the margin's second, at the largest distance over radius."""
+    time = np.arange(0.0, 10.0, 0.02)
+    error = np.zeros((len(time), 8))
+    swing = time < 4.0
+    error[swing, 4] = 0.8 * np.sin(2 * np.pi * 7.8 * time[swing])
+    error[:, 0] = 0.05
+    radius = np.full(len(time), 0.5)
+    no_ball = (time >= 6.0) & (time < 7.0)
+    radius[no_ball] = -0.02 - 0.01 * np.sin(np.pi * (time[no_ball] - 6.0))  # least at 6.5 s
+    valid = ~((time >= 8.0) & (time < 9.0))
+    radius[~valid] = -1.0  # the least of all, were it assessed
+    distance = np.linalg.norm(error, axis=1)
+    p = np.where(radius > 0, np.maximum(1 - distance / np.where(radius > 0, radius, 1), 0), 0)
+    short = diagnosis.capability_shortfall(time, p, radius, error, valid)
+    outside = swing & (distance >= 0.5)
+    assert 0.5 < outside.mean() * 10 < 4.0  # the swing leaves the ball part of the time
+    assert short["cause"] == "margin" and short["time"] == pytest.approx(6.5)
+    assert short["radius"] == pytest.approx(-0.03)
+    assert short["zero_s"]["state"] == pytest.approx(0.02 * outside.sum())
+    assert short["zero_s"]["margin"] == pytest.approx(1.0)
+
+    radius[no_ball] = 0.5  # the state alone: the row farthest outside its ball
+    p = np.where(radius > 0, np.maximum(1 - distance / np.where(radius > 0, radius, 1), 0), 0)
+    short = diagnosis.capability_shortfall(time, p, radius, error, valid)
+    worst = int(np.argmax(np.where(valid, distance, 0)))
+    assert short["cause"] == "state" and short["time"] == pytest.approx(time[worst])
+    assert short["largest"] == {"state": "p", "error": error[worst, 4], "unit": "rad/s"}
+    assert short["state_error"] == pytest.approx(distance[worst])
+    assert short["zero_s"]["margin"] == 0.0
+
+    calm = np.where(swing, 0.0, 0.01)  # P > 0 everywhere: the least P, and no cause
+    error[:, 4] = calm
+    p = 1 - np.linalg.norm(error, axis=1) / radius
+    short = diagnosis.capability_shortfall(time, p, radius, error, valid)
+    assert short["cause"] is None and short["time"] >= 4.0
+    assert short["zero_s"] == {"state": 0.0, "margin": 0.0}
+    assert diagnosis.capability_shortfall(time, p, radius, error, valid & False) is None

@@ -90,6 +90,7 @@ PORT_KEYS = (
     ("P", fmt.P),
     ("rho_fit", fmt.RHO_FIT),
     ("rho_exact", fmt.RHO_EXACT),
+    ("x_error", fmt.X_ERROR),
 )
 
 

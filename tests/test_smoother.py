@@ -22,7 +22,7 @@ from synthetic_log import BOOT_OFFSET, LogPlan, write_log
 CPP_FIELDS = dict(
     zip(
         KEYS,
-        ("x_hat", "d_hat", "k_hat", "k_std", "capability", "rho_fit", "rho_exact"),
+        ("x_hat", "d_hat", "k_hat", "k_std", "capability", "rho_fit", "rho_exact", "x_error"),
         strict=True,
     )
 )

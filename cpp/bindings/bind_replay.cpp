@@ -30,6 +30,7 @@ void bind_replay(py::module_& m) {
         .def_readonly("capability", &ReplayResult::capability)
         .def_readonly("rho_fit", &ReplayResult::rho_fit)
         .def_readonly("rho_exact", &ReplayResult::rho_exact)
+        .def_readonly("x_error", &ReplayResult::x_error)
         .def_readonly("innovation", &ReplayResult::innovation)
         .def_readonly("innovation_variance", &ReplayResult::innovation_variance)
         .def_readonly("x_smooth", &ReplayResult::x_smooth)
@@ -39,6 +40,7 @@ void bind_replay(py::module_& m) {
         .def_readonly("capability_smooth", &ReplayResult::capability_smooth)
         .def_readonly("rho_fit_smooth", &ReplayResult::rho_fit_smooth)
         .def_readonly("rho_exact_smooth", &ReplayResult::rho_exact_smooth)
+        .def_readonly("x_error_smooth", &ReplayResult::x_error_smooth)
         .def_readonly("failure_time", &ReplayResult::failure_time);
     m.def(
         "run_replay",

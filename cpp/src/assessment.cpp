@@ -216,11 +216,11 @@ void FaultAssessment::assess_capability(const State& x_ref) {
 
 void FaultAssessment::assess_capability(const State& x_ref, const State& x_hat) {
     rho_fit_ = fit_.at(health_.estimate());
-    State error = x_hat - x_ref;
-    error(2) = wrap_angle(error(2));
+    state_error_ = x_hat - x_ref;
+    state_error_(2) = wrap_angle(state_error_(2));
     const double rho = from_exact_ ? rho_exact_ : rho_fit_;
     const double radius = epsilon_ * rho;
-    capability_ = radius > 0.0 ? std::max(1.0 - error.norm() / radius, 0.0) : 0.0;
+    capability_ = radius > 0.0 ? std::max(1.0 - state_error_.norm() / radius, 0.0) : 0.0;
 }
 
 }  // namespace quadcap

@@ -57,6 +57,7 @@ void size_causal_series(ReplayResult& out, Eigen::Index rows, int m) {
     out.capability.conservativeResize(rows);
     out.rho_fit.conservativeResize(rows);
     out.rho_exact.conservativeResize(rows);
+    out.x_error.conservativeResize(rows, 8);
     out.innovation.conservativeResize(rows, 8);
     out.innovation_variance.conservativeResize(rows, 8);
 }
@@ -120,6 +121,7 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
         out.capability(i) = assessment.capability();
         out.rho_fit(i) = assessment.rho_fit();
         out.rho_exact(i) = assessment.rho_exact();
+        out.x_error.row(i) = assessment.state_error().transpose();
         if (i + 1 == n) break;
         f_c = thrust.row(i).transpose();
         const Eigen::Matrix4d q_d = walk.rows() ? rotor_walk(walk.row(i).transpose()) : tuned;
@@ -157,6 +159,7 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     out.capability_smooth.resize(smoothed_rows);
     out.rho_fit_smooth.resize(smoothed_rows);
     out.rho_exact_smooth.resize(smoothed_rows);
+    out.x_error_smooth.resize(smoothed_rows, 8);
     if (!spec.smooth) return out;
 
     const std::vector<SmoothedStep> smoothed_steps = smooth(assessment.filter_model(), records);
@@ -183,6 +186,7 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
         out.capability_smooth(j) = smoothed.capability();
         out.rho_fit_smooth(j) = smoothed.rho_fit();
         out.rho_exact_smooth(j) = smoothed.rho_exact();
+        out.x_error_smooth.row(j) = smoothed.state_error().transpose();
     }
     return out;
 }

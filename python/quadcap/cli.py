@@ -589,9 +589,10 @@ def replay(
     where the hover model holds (airborne, under control), calibrates the thrust scale on the
     first hover, runs the simulation's fault EKF and its smoother, rotor health k_hat, rho_hat
     and P on them in C++, and reports the fault events (rotor, onset, end, how it ended, health
-    with its interval), when control was lost, the capability minimum and when hover was
-    infeasible. Writes one HDF5 file per log and a CSV table of all events; a log that
-    cannot be assessed is reported in the table and does not stop the others (exit code 1).
+    with its interval), when control was lost, the capability minimum and why P fell (the
+    state outside the ball, or no margin), and when hover was infeasible. Writes one HDF5
+    file per log and a CSV table of all events; a log that cannot be assessed is reported
+    in the table and does not stop the others (exit code 1).
     """
     from quadcap import replay as rp
 

@@ -1,6 +1,7 @@
 """Fault diagnosis of a recorded flight, on arrays: where the hover model holds (the vehicle is
-airborne and under control), the thrust scale of the log's own healthy hover, and fault events
-from each rotor's health and its uncertainty (docs/method.md §9.5-9.7).
+airborne and under control), the thrust scale of the log's own healthy hover, fault events
+from each rotor's health and its uncertainty, and why the capability P fell (docs/method.md
+§9.5-9.7).
 
 Everything here is vectorised NumPy on the log's clock; the estimation itself (the fault EKF,
 its smoother and the health fit) is the C++ core's (quadcap.replay calls it per assessable
@@ -17,6 +18,7 @@ import numpy as np
 from scipy.ndimage import maximum_filter1d, median_filter, minimum_filter1d
 from scipy.optimize import linprog
 
+from quadcap.airframe import STATE_UNITS, STATES
 from quadcap.config import EventRule
 
 GROUND, NEAR_GROUND = "on the ground", "near the ground"
@@ -465,3 +467,37 @@ def explain_events(
         if not rows.any():
             continue
         e["explained_by"] = faulty_rotors(bf, d[rows], f[rows], rule.z)
+
+
+def capability_shortfall(
+    time: np.ndarray, p: np.ndarray, radius: np.ndarray, error: np.ndarray, valid: np.ndarray
+) -> dict[str, Any] | None:
+    """Where P (`p`, with the ball's radius epsilon rho_hat and the state error x_hat - x_ref
+    of each row) is least on the `valid` rows and why, and how long it is 0 there by cause
+    (docs/method.md §9.6): the margin (radius <= 0: no ball at all, whatever the state) or
+    the state (outside a ball that is there). P clips at 0, so among the rows of the least P
+    the one farthest from a ball is taken: no margin first, the least radius among those,
+    then the largest distance over radius. Rows count for the clock's step each. None: no
+    row is assessed."""
+    rows = np.flatnonzero(valid & np.isfinite(p))
+    if not len(rows):
+        return None
+    dt = float(np.median(np.diff(time))) if len(time) > 1 else 0.0
+    distance = np.linalg.norm(error[rows], axis=1)
+    has_ball = radius[rows] > 0.0
+    depth = np.where(has_ball, distance / np.where(has_ball, radius[rows], 1.0), np.inf)
+    least = p[rows] == p[rows].min()
+    order = np.lexsort((radius[rows], -depth, ~least))  # the last key sorts first
+    at = int(rows[order[0]])
+    zero = p[rows] <= 0.0
+    largest = int(np.argmax(np.abs(error[at])))
+    return {
+        "time": float(time[at]),
+        "cause": None if p[at] > 0.0 else "state" if has_ball[order[0]] else "margin",
+        "state_error": float(distance[order[0]]),
+        "radius": float(radius[at]),
+        "largest": {"state": STATES[largest], "error": float(error[at, largest]),
+                    "unit": STATE_UNITS[largest]},
+        "zero_s": {"state": dt * int((zero & has_ball).sum()),
+                   "margin": dt * int((zero & ~has_ball).sum())},
+    }  # fmt: skip

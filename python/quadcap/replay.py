@@ -97,6 +97,7 @@ CAUSAL_SERIES = {
     replay_format.P: "capability",
     replay_format.RHO_FIT: "rho_fit",
     replay_format.RHO_EXACT: "rho_exact",
+    replay_format.X_ERROR: "x_error",
 }
 SMOOTHED_SERIES = {
     replay_format.SMOOTHED_X: "x_smooth",
@@ -106,6 +107,7 @@ SMOOTHED_SERIES = {
     replay_format.SMOOTHED_P: "capability_smooth",
     replay_format.SMOOTHED_RHO_FIT: "rho_fit_smooth",
     replay_format.SMOOTHED_RHO_EXACT: "rho_exact_smooth",
+    replay_format.SMOOTHED_X_ERROR: "x_error_smooth",
 }
 
 
@@ -304,7 +306,13 @@ def summarise(
     p = np.where(valid, a[replay_format.SMOOTHED_P if smoothed else replay_format.P], np.nan)
     rho_key = replay_format.SMOOTHED_RHO_EXACT if smoothed else replay_format.RHO_EXACT
     rho = np.where(valid, a[rho_key], np.nan)
-    i_min = int(np.nanargmin(p)) if np.isfinite(p).any() else 0
+    radius_key = rho_key
+    if run.plan.config.assessment.capability_from != "exact":
+        radius_key = replay_format.SMOOTHED_RHO_FIT if smoothed else replay_format.RHO_FIT
+    error_key = replay_format.SMOOTHED_X_ERROR if smoothed else replay_format.X_ERROR
+    shortfall = diagnosis.capability_shortfall(
+        time, p, run.plan.epsilon * a[radius_key], a[error_key], valid
+    )
     events = diagnosis.fault_events(time, k, k_std, valid, stretches, rule, smoothed)
     if k.shape[1] > 4:
         d = a[replay_format.SMOOTHED_D if smoothed else replay_format.ESTIMATE_D]
@@ -339,8 +347,9 @@ def summarise(
         if landed is None or landed.contact is None
         else float(time[landed.contact]),
         "events": events,
-        "capability_min": float(p[i_min]) if np.isfinite(p).any() else None,
-        "capability_min_time": float(time[i_min]),
+        "capability_min": float(np.nanmin(p)) if shortfall else None,
+        "capability_min_time": shortfall["time"] if shortfall else float(time[0]),
+        "capability_shortfall": shortfall,
         "rho_hat_exact_min": float(np.nanmin(rho)) if np.isfinite(rho).any() else None,
         "hover_infeasible": intervals(time, rho <= 0.0),
         "estimate_failure_time": failure,
@@ -396,12 +405,37 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"  capability P min        {'n/a' if p_min is None else f'{p_min:.3f}'} at "
         f"{summary['capability_min_time']:.2f} s"
     )
+    short = summary.get("capability_shortfall")
+    if short is not None:
+        lines.extend(f"    {line}" for line in shortfall_lines(short))
     lines.append(f"  rho_hat (exact) min     {'n/a' if rho is None else f'{rho:.4f}'}")
     lines.append(
         f"  hover infeasible        {total:.2f} s in {len(infeasible)} intervals"
         + (f" (first at {infeasible[0][0]:.2f} s)" if infeasible else "")
     )
     return "\n".join(lines)
+
+
+def shortfall_lines(short: dict[str, Any]) -> list[str]:
+    """What the summary says of why P is least where it is, and of the time P is 0 by cause
+    (diagnosis.capability_shortfall)."""
+    big = short["largest"]
+    lines = [
+        f"no margin there: epsilon rho_hat {short['radius']:.3f} (no thrusts keep hover "
+        "recoverable at the estimated health)"
+        if short["cause"] == "margin"
+        else f"the state {short['state_error']:.2f} from its reference (largest: "
+        f"{big['state']} {big['error']:+.2f} {big['unit']}), "
+        + ("outside" if short["cause"] == "state" else "inside")
+        + f" the ball of radius epsilon rho_hat {short['radius']:.2f}"
+    ]
+    zero = short["zero_s"]
+    if zero["state"] + zero["margin"] > 0.0:
+        lines.append(
+            f"P = 0 for {zero['state'] + zero['margin']:.2f} s: {zero['state']:.2f} s with the "
+            f"state outside the ball, {zero['margin']:.2f} s with no margin"
+        )
+    return lines
 
 
 def write_results(run: ReplayRun, path: str | Path) -> None:

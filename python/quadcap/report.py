@@ -40,7 +40,7 @@ from quadcap.formats import fit as fit_format
 from quadcap.formats import hdf5
 from quadcap.formats import replay as replay_format
 from quadcap.formats import simulation as sim
-from quadcap.replay import intervals
+from quadcap.replay import intervals, shortfall_lines
 from quadcap.schema import ConfigError, reads
 
 KINDS = (sim.KIND, replay_format.KIND, epsilon_format.KIND, fit_format.KIND)
@@ -466,9 +466,18 @@ def _replay_header(r: sim.Results, path: Path, offset: float) -> list[tuple[str,
             "control lost",
             f"{lost['time'] - offset:.2f} s ({lost['reason']})" if lost else "no",
         ),
-        ("capability P min", f"{_num(s.get('capability_min'))}"),
+        ("capability P min", _capability_text(s, offset)),
         ("created", f"{attrs.get('created', '')}, quadcap {attrs.get('quadcap_version', '')}"),
     ]
+
+
+def _capability_text(summary: dict[str, Any], offset: float) -> str:
+    """The least P, when, and why (replay.shortfall_lines; older files: the number alone)."""
+    text = _num(summary.get("capability_min"))
+    short, at = summary.get("capability_shortfall"), summary.get("capability_min_time")
+    if short is None or at is None:
+        return text
+    return f"{text} at {at - offset:.2f} s: " + "; ".join(shortfall_lines(short))
 
 
 def _shown_text(summary: dict[str, Any]) -> str:

@@ -125,8 +125,8 @@ public:
     // The exact margin at k_hat from the facet table's certified candidate rows (NaN without a
     // table).
     void assess_margin();
-    // The fitted rho_hat at k_hat and P = max(1 - ||x_hat - x_ref|| / (epsilon rho_hat), 0),
-    // yaw error wrapped; 0 when rho_hat <= 0.
+    // The fitted rho_hat at k_hat, the state error e = x_hat - x_ref (yaw wrapped) and
+    // P = max(1 - ||e|| / (epsilon rho_hat), 0); 0 when rho_hat <= 0.
     void assess_capability(const State& x_ref);
     // The same at a given state estimate (a smoothed one) instead of the filter's.
     void assess_capability(const State& x_ref, const State& x_hat);
@@ -138,6 +138,8 @@ public:
     double rho_fit() const { return rho_fit_; }
     double rho_exact() const { return rho_exact_; }
     double capability() const { return capability_; }
+    // e of the last assess_capability: what P measured against the ball epsilon rho_hat.
+    const State& state_error() const { return state_error_; }
     // The exact-margin evaluator (its call and refill counts), or null without a table.
     const CertifiedMargin* margin() const { return margin_.get(); }
 
@@ -152,6 +154,7 @@ private:
     double rho_fit_ = 0.0;
     double rho_exact_ = std::numeric_limits<double>::quiet_NaN();
     double capability_ = 0.0;
+    State state_error_ = State::Zero();
 };
 
 }  // namespace quadcap

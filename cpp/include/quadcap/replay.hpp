@@ -32,12 +32,14 @@ struct ReplayResult {
     Series x_hat, d_hat, k_hat;
     Series k_std;  // standard deviation of k_hat (RotorHealthEstimator); NaN: held or row 0
     Eigen::VectorXd capability, rho_fit, rho_exact;
+    Series x_error;  // x_hat - x_ref of P, yaw wrapped (FaultAssessment::state_error)
     // Of the update at t_i: measured y_i - x_i|i-1, and P_i|i-1 + R on the diagonal (row 0 NaN).
     Series innovation, innovation_variance;
     // The smoothed estimate at t_i from every row, and k, k_std, P, rho_hat there (the rows of
     // the causal series; 0 rows when the spec asks for no smoothing).
     Series x_smooth, d_smooth, k_smooth, k_std_smooth;
     Eigen::VectorXd capability_smooth, rho_fit_smooth, rho_exact_smooth;
+    Series x_error_smooth;
     // The EKF's estimate stopped being finite at this tick (the rows end there); NaN otherwise.
     double failure_time = std::numeric_limits<double>::quiet_NaN();
 };

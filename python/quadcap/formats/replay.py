@@ -12,7 +12,7 @@ HDF5, the simulation layout where it applies (quadcap.formats.simulation):
 /estimate/innovation       (N, 8) measured minus the filter's prior, state units (row 0 NaN)
 /estimate/innovation_variance   (N, 8) the prior's variance plus R, squared state units
 /smoothed/x, d, k, k_std   the fixed-interval (RTS) smoothed estimate and its k_hat, k_std
-/smoothed/P, rho_hat_fit, rho_hat_exact   the assessment at the smoothed estimate
+/smoothed/P, rho_hat_fit, rho_hat_exact, x_error   the assessment at the smoothed estimate
 /command/f                 (N, m) rotor thrust commands from the logged ones, N
 /command/logged            (N, m) the logged commands (PWM us or normalised), attribute `topic`
 /setpoint/x                (N, 8) PX4's set-points in the state order, held (NaN: not logged)
@@ -20,6 +20,8 @@ HDF5, the simulation layout where it applies (quadcap.formats.simulation):
 /status/saturation         multirotor_motor_limits.saturation_status bits, held (NaN: not
                            logged)
 /assessment/P, rho_hat_fit, rho_hat_exact
+/assessment/x_error        (N, 8) x_hat - x_ref of P, yaw wrapped, state units: P's distance
+                           is its norm (docs/method.md §9.6; files before it have none)
 root attributes            kind, config, quadcap_version, seed (-1), created, summary (JSON),
                            the log's identity as log_file, log_format, log_sys_name,
                            log_ver_sw, log_ver_sw_release, log_start_time, log_truncated
@@ -58,6 +60,7 @@ ESTIMATE_INNOVATION_VARIANCE = "estimate/innovation_variance"
 SMOOTHED_X, SMOOTHED_D, SMOOTHED_K = "smoothed/x", "smoothed/d", "smoothed/k"
 SMOOTHED_K_STD, SMOOTHED_P = "smoothed/k_std", "smoothed/P"
 SMOOTHED_RHO_FIT, SMOOTHED_RHO_EXACT = "smoothed/rho_hat_fit", "smoothed/rho_hat_exact"
+X_ERROR, SMOOTHED_X_ERROR = "assessment/x_error", "smoothed/x_error"
 IDENTITY_PREFIX = "log_"
 EVENT_COLUMNS = (
     "log",

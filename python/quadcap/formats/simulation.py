@@ -62,6 +62,7 @@ def layout(name: str, rotors: int) -> tuple[tuple[int, ...], str | None]:
         "f": ((rotors,), "rotor"),
         "k_std": ((rotors,), "rotor"),
         "innovation": ((len(STATES),), "state"),
+        "x_error": ((len(STATES),), "state"),
         "innovation_variance": ((len(STATES),), "state"),
     }
     return columns.get(name, ((), None))  # P and the rho series: one value a row
@@ -88,6 +89,7 @@ class Series:
             "P": "1",
             "k_std": "1 (standard deviation of rotor health)",
             "innovation": ", ".join(STATE_UNITS),
+            "x_error": ", ".join(STATE_UNITS),
             "innovation_variance": ", ".join(f"({u})^2" for u in STATE_UNITS),
             "nav_state": "1 (PX4 vehicle_status.nav_state)",
             "arming_state": "1 (PX4 vehicle_status.arming_state)",
