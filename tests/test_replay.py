@@ -597,3 +597,19 @@ def test_plot_of_a_replay_file(quad_step, tmp_path):
     assert image.shape[0] > 500 and image.std() > 0.05  # drawn, not blank
     separate = _cli(["plot", str(out), "--separate", "-o", str(tmp_path / "s.png")])
     assert separate.exit_code == 2 and "a replay file has one figure" in separate.output
+    # the figure shows the estimate its events come from, the other one for comparison
+    from quadcap import plotting
+
+    a = fmt.read(out).arrays
+    shown = plotting.replay_series(fmt.read(out))
+    assert shown.estimate == "smoothed"
+    np.testing.assert_array_equal(shown.k, a[fmt.SMOOTHED_K])
+    np.testing.assert_array_equal(shown.capability, a[fmt.SMOOTHED_P])
+    np.testing.assert_array_equal(shown.rho_exact, a[fmt.SMOOTHED_RHO_EXACT])
+    np.testing.assert_array_equal(shown.other_k, a[fmt.ESTIMATE_K])
+    causal = tmp_path / "c.h5"
+    replay.write_results(replay.replay(ulg, parse_config(data), causal=True), causal)
+    shown = plotting.replay_series(fmt.read(causal))
+    assert shown.estimate == "causal"
+    np.testing.assert_array_equal(shown.k, fmt.read(causal).arrays[fmt.ESTIMATE_K])
+    np.testing.assert_array_equal(shown.rho_fit, fmt.read(causal).arrays[fmt.RHO_FIT])

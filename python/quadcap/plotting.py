@@ -363,14 +363,54 @@ def results_kind(results: str | Path) -> str:
 REPLAY_FIGSIZE = (11.0, 14.0)  # inches
 
 
+@dataclass(frozen=True)
+class ReplaySeries:
+    """The estimate a replay figure shows: the one its summary's events and intervals come
+    from (`estimate`, smoothed unless the replay was --causal), and the other one's k_hat for
+    comparison (None: the file holds only one)."""
+
+    estimate: str
+    k: np.ndarray
+    capability: np.ndarray
+    rho_exact: np.ndarray
+    rho_fit: np.ndarray
+    other_k: np.ndarray | None
+
+
+def replay_series(r: Any) -> ReplaySeries:
+    """The series of a read replay file (formats.replay) that its figure shows."""
+    a = r.arrays
+    smoothed = r.summary.get("estimate") == "smoothed" and replay_format.SMOOTHED_K in a
+    if smoothed:
+        return ReplaySeries(
+            "smoothed",
+            a[replay_format.SMOOTHED_K],
+            a[replay_format.SMOOTHED_P],
+            a[replay_format.SMOOTHED_RHO_EXACT],
+            a[replay_format.SMOOTHED_RHO_FIT],
+            a[replay_format.ESTIMATE_K],
+        )
+    return ReplaySeries(
+        "causal",
+        a[replay_format.ESTIMATE_K],
+        a[replay_format.P],
+        a[replay_format.RHO_EXACT],
+        a[replay_format.RHO_FIT],
+        a.get(replay_format.SMOOTHED_K),
+    )
+
+
 def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Path:
     """One image of a replay file: k_hat per rotor with its fault events shaded (and listed in
     the legend, clear of the traces), rho_hat (exact and fitted) with the intervals of
     infeasible hover, the capability P, the logged motor commands, the altitude and climb
-    rate, roll and pitch, and yaw (logged). Returns the path written."""
+    rate, roll and pitch, and yaw (logged). The estimate is the summary's (replay_series),
+    named in the title; the other estimate's k_hat is drawn faint and dotted. Returns the
+    path written."""
     _check_dpi(dpi)
     r = replay_format.read(results, envelope=ENVELOPE)
     a, t, summary = r.arrays, r.time, r.summary
+    shown = replay_series(r)
 
     import matplotlib
 
@@ -385,13 +425,20 @@ def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Pa
         )
         colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
         outside = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": 8}
-        k_hat = a[replay_format.ESTIMATE_K]
+        k_hat = shown.k
         logged = a.get(replay_format.COMMAND_LOGGED, a[replay_format.COMMAND_F])
         for i in range(k_hat.shape[1]):
             c = colors[i % len(colors)]
             ax_k.plot(t, k_hat[:, i], color=c, linewidth=0.8, label=f"rotor {i + 1}")
             ax_cmd.plot(t, logged[:, i], color=c, linewidth=0.6)
         handles, labels = ax_k.get_legend_handles_labels()
+        if shown.other_k is not None:
+            for i in range(k_hat.shape[1]):
+                c = colors[i % len(colors)]
+                ax_k.plot(t, shown.other_k[:, i], color=c, linewidth=0.6, alpha=0.35, ls=":")
+            other = "causal" if shown.estimate == "smoothed" else "smoothed"
+            handles.append(plt.Line2D([], [], color="0.4", linewidth=0.6, alpha=0.6, ls=":"))
+            labels.append(f"{other} (dotted)")
         events = summary.get("events", [])
         for e in events:
             c = colors[(e["rotor"] - 1) % len(colors)]
@@ -410,7 +457,7 @@ def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Pa
 
         ax_rho.plot(
             t,
-            a[replay_format.RHO_EXACT],
+            shown.rho_exact,
             color="tab:green",
             linewidth=0.9,
             label=r"$\hat\rho$ exact",
@@ -418,7 +465,7 @@ def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Pa
         fit = r.assessment.get("fit_family", "")
         ax_rho.plot(
             t,
-            a[replay_format.RHO_FIT],
+            shown.rho_fit,
             color="tab:olive",
             linewidth=0.9,
             linestyle="--",
@@ -432,7 +479,7 @@ def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Pa
         ax_rho.set_ylabel(f"{measure} margin $\\rho$\n{unit}", fontsize=9)
         ax_rho.legend(title="red: hover infeasible", title_fontsize=8, **outside)
 
-        ax_p.plot(t, a[replay_format.P], color="tab:red", linewidth=0.9)
+        ax_p.plot(t, shown.capability, color="tab:red", linewidth=0.9)
         ax_p.set_ylabel("capability $P$\n(dimensionless)")
         ax_p.set_ylim(-0.05, 1.05)
         units = r.units.get(replay_format.COMMAND_LOGGED, "N")
@@ -464,7 +511,10 @@ def plot_replay(results: str | Path, output: str | Path, dpi: float = 150) -> Pa
             ax.grid(alpha=0.3)
             ax.set_xlim(float(t[0]), float(t[-1]))
         log = Path(str(r.attrs.get(replay_format.IDENTITY_PREFIX + "file", ""))).name
-        fig.suptitle(f"Replay of {log}; {summary.get('airframe', '')}")
+        fig.suptitle(
+            f"Replay of {log}; {summary.get('airframe', '')}; {shown.estimate} estimate "
+            "(events, P and rho_hat from it)"
+        )
         save_figure(fig, output, dpi)
     finally:
         plt.close(fig)
