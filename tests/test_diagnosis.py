@@ -71,6 +71,20 @@ def test_ground_effect_band_on_take_off_and_landing():
     # a log that never sits on the ground has no ground level, so no band
     air = ~idle & (h > 0.5)
     assert diagnosis.outside_hover_model(time[air], x[air], f[air], MASS, G, RULE) == []
+    # the logged height drifts 4 m down over the flight (a barometer): each contact has its
+    # own level, so the take-off's band ends 1 m above the pad's median height, and the
+    # landing's starts 1 m above the drifted ground's (one level for both misplaced either)
+    drifted = x.copy()
+    drifted[:, 3] = h - 4.0 * time / 60.0
+    drifted[:, 7] = np.gradient(drifted[:, 3], time)
+    stretches = diagnosis.outside_hover_model(time, drifted, f, MASS, G, RULE)
+    first, last = stretches[0], stretches[-1]
+    pad, ground = np.median(drifted[time < 5.0, 3]), np.median(drifted[time >= 50.0, 3])
+    climb = np.flatnonzero((time > 5.0) & (drifted[:, 3] >= pad + RULE.ground_effect))[0]
+    descent = np.flatnonzero((time < 50.0) & (drifted[:, 3] >= ground + RULE.ground_effect))[-1]
+    # (the ground stretches' edges, hence their medians, move by the force test's window)
+    assert first.start == 0 and abs(first.stop - climb) <= 2
+    assert last.reason == diagnosis.NEAR_GROUND and abs(last.start - (descent + 1)) <= 2
 
 
 def test_short_returns_inside_the_limits_do_not_end_a_loss_of_control():

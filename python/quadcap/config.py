@@ -1195,8 +1195,9 @@ EVENTS = Table(
             "ground_effect",
             "number",
             1.0,
-            "height above the ground level (where the log sits on the ground) below which "
-            "the rotors are in ground effect and the thrust curve does not hold",
+            "height above each contact's ground level (the median height where the log sits "
+            "on the ground) below which the rows next to it are in ground effect and the "
+            "thrust curve does not hold",
             "m",
             minimum=0.0,
         ),

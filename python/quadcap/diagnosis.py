@@ -77,13 +77,13 @@ def outside_hover_model(
     carries the vehicle), attitude beyond `rule.attitude_limit` (tumbling), free fall
     (vertical acceleration below -`rule.free_fall` g, with the force short of the commanded
     thrust by `rule.ground_force` of the weight: an autopilot that cuts the thrust to brake a
-    climb falls as it asks and is not out of control), or
-    near the ground (below
-    `rule.ground_effect` m above the ground level, the median height of the lowest stretch on
-    the ground, where ground effect raises the thrust; no such test in a log that never sits on
-    the ground). Stretches closer than `rule.regain` s merge: the vehicle counts as back under
-    control only after that long inside every limit. A merged stretch keeps the reason it
-    started with and the first row on the ground."""
+    climb falls as it asks and is not out of control), or near the ground (where ground effect
+    raises the thrust: the rows next to a stretch on the ground, before and after it without a
+    break, below `rule.ground_effect` m above that stretch's own ground level, its median
+    height; a logged height drifts by metres over a flight, so each contact has its own; no
+    such test in a log that never sits on the ground). Stretches closer than `rule.regain` s
+    merge: the vehicle counts as back under control only after that long inside every limit.
+    A merged stretch keeps the reason it started with and the first row on the ground."""
     if len(time) == 0:
         return []
     a, excess = vertical_force(time, x, f, mass, gravity, rule.window)
@@ -94,10 +94,12 @@ def outside_hover_model(
     falling = (a < -rule.free_fall * gravity) & (excess < -rule.ground_force)
     reasons[falling] = FREE_FALL  # to the attitude
     reasons[(np.abs(x[:, 0]) > limit) | (np.abs(x[:, 1]) > limit)] = ATTITUDE
-    grounded = runs(reasons == GROUND)
-    if grounded:
-        level = min(float(np.median(x[a0:b0, 3])) for a0, b0 in grounded)
-        reasons[(reasons == "") & (x[:, 3] < level + rule.ground_effect)] = NEAR_GROUND
+    free = reasons == ""
+    for a0, b0 in runs(reasons == GROUND):
+        level = float(np.median(x[a0:b0, 3]))
+        for c, d in runs(free & (x[:, 3] < level + rule.ground_effect)):
+            if d == a0 or c == b0:  # the approach to this contact, or the climb away from it
+                reasons[c:d] = NEAR_GROUND
     stretches: list[Stretch] = []
     for a0, b0 in runs(reasons != ""):
         on = np.flatnonzero(reasons[a0:b0] == GROUND)
