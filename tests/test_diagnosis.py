@@ -326,3 +326,25 @@ def test_capability_shortfall_names_the_cause_and_times_it():
     assert short["cause"] is None and short["time"] >= 4.0
     assert short["zero_s"] == {"state": 0.0, "margin": 0.0}
     assert diagnosis.capability_shortfall(time, p, radius, error, valid & False) is None
+
+
+def test_height_lost_follows_a_fall_past_the_end_of_its_fault():
+    """A hover at 50 m, a fault from 10 to 12 s that drops the vehicle at 5 m/s until 18 s (it
+    is still sinking when the fault has ended: the fall outlives it) and then climbs: the
+    event loses 40 m, down to 10 m at 18 s. The same event ended by a loss of control counts
+    only to its end (2 s of the fall, 10 m)."""
+    time = np.arange(0.0, 30.0, 0.02)
+    v = np.where((time >= 10.0) & (time < 18.0), -5.0, 0.0)
+    v[time >= 18.0] = 1.0
+    x = np.zeros((len(time), 8))
+    x[:, 7] = v
+    x[:, 3] = 50.0 + np.concatenate([[0.0], np.cumsum(v[:-1] * 0.02)])
+    event = {"rotor": 1, "onset": 10.0, "end": 12.0, "ended": "recovered"}
+    lost = {**event, "ended": "control lost"}
+    calm = {**event, "onset": 20.0, "end": 25.0}  # climbing: nothing lost
+    diagnosis.height_lost([event, lost, calm], time, x)
+    assert event["height_lost"] == pytest.approx(40.0, abs=0.11)
+    assert event["lowest"]["time"] == pytest.approx(18.0, abs=0.03)
+    assert event["sink_rate"] == 5.0
+    assert lost["height_lost"] == pytest.approx(10.0, abs=0.11)
+    assert calm["height_lost"] == 0.0 and calm["sink_rate"] == 0.0

@@ -471,6 +471,27 @@ def explain_events(
         e["explained_by"] = faulty_rotors(bf, d[rows], f[rows], rule.z)
 
 
+def height_lost(events: list[dict[str, Any]], time: np.ndarray, x: np.ndarray) -> None:
+    """Adds to each event (fault_events) the height the vehicle lost while it was active, from
+    the measured states x (h, column 3; v_h, column 7): `height_lost` is the height at the
+    onset less the least height from the onset to the end, and for a fault that ended
+    "recovered", on until the vehicle stops sinking (v_h >= 0), as a fall outlives the fault
+    that started it; with the least height, its time and the fastest sink rate. 0 when the
+    vehicle never went below its onset height."""
+    h, v = x[:, 3], x[:, 7]
+    for e in events:
+        i = int(np.searchsorted(time, e["onset"]))
+        j = len(time) - 1 if e["end"] is None else int(np.searchsorted(time, e["end"]))
+        if e["ended"] == "recovered":
+            rising = np.flatnonzero(v[j:] >= 0.0)
+            j = j + int(rising[0]) if rising.size else len(time) - 1
+        span = slice(i, j + 1)
+        low = i + int(np.nanargmin(h[span]))
+        e["height_lost"] = max(float(h[i] - h[low]), 0.0)
+        e["lowest"] = {"time": float(time[low]), "h": float(h[low])}
+        e["sink_rate"] = max(-float(np.nanmin(v[span])), 0.0)
+
+
 def capability_shortfall(
     time: np.ndarray, p: np.ndarray, radius: np.ndarray, error: np.ndarray, valid: np.ndarray
 ) -> dict[str, Any] | None:

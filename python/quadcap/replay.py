@@ -83,6 +83,7 @@ def check_window(start: float | None, end: float | None) -> None:
 
 ROWS_AT_LEAST = 2  # an assessable stretch shorter than this is left unassessed
 COMMON_WINDOW = 0.5  # s, the trailing window of the common thrust scale (diagnosis)
+HEIGHT_SHOWN = 1.0  # m: an event's height loss the summary prints (the JSON has every one)
 
 
 # The series of a core ReplayResult by formats.replay key; the smoothed ones are empty when the
@@ -314,6 +315,7 @@ def summarise(
         time, p, run.plan.epsilon * a[radius_key], a[error_key], valid
     )
     events = diagnosis.fault_events(time, k, k_std, valid, stretches, rule, smoothed)
+    diagnosis.height_lost(events, time, a[replay_format.MEASURED_X])
     if k.shape[1] > 4:
         d = a[replay_format.SMOOTHED_D if smoothed else replay_format.ESTIMATE_D]
         f = a[replay_format.COMMAND_F]
@@ -389,6 +391,12 @@ def format_summary(summary: dict[str, Any]) -> str:
             f"  rotor {e['rotor']}: from {e['onset']:.2f} s {end} ({e['ended']}), health "
             f"{e['health']:.2f} [{e['health_low']:.2f}, {e['health_high']:.2f}]"
         )
+        if e.get("height_lost", 0.0) >= HEIGHT_SHOWN:
+            low = e["lowest"]
+            lines.append(
+                f"    height lost {e['height_lost']:.1f} m, to {low['h']:.1f} m at "
+                f"{low['time']:.2f} s, sinking at up to {e['sink_rate']:.1f} m/s"
+            )
         sets = e.get("explained_by", [])
         if len(sets) > 1:
             named = " or ".join("+".join(map(str, s)) for s in sets)

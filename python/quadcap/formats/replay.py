@@ -74,6 +74,7 @@ EVENT_COLUMNS = (
     "health",
     "health_low",
     "health_high",
+    "height_lost_m",
     "control_lost_s",
     "capability_min",
     "rho_hat_exact_min",
@@ -186,6 +187,7 @@ def event_rows(row: dict[str, Any]) -> list[dict[str, Any]]:
             "end_s": _rounded(e["end"]),
             "ended": e["ended"],
             **{key: _rounded(e[key]) for key in ("health", "health_low", "health_high")},
+            "height_lost_m": _rounded(e.get("height_lost")),
         }
         for e in s["events"]
     ]
