@@ -21,7 +21,7 @@ from quadcap.config import parse_config
 from quadcap.formats import simulation as sim
 from quadcap.scenario import simulate
 from quadcap.schema import packaged_config, read_yaml
-from synthetic_log import BOOT_OFFSET, LogPlan, write_log
+from synthetic_log import LogPlan, write_log
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared/data"
 SHARED_LOG = DATA / "px4-quadx-rotor-faults"
@@ -29,6 +29,7 @@ RFLYMAD_LOG = DATA / "rflymad-hil-motor-failure/TestCase_1_2000000000.ulg"
 REPLAY_PANELS = 8  # health, P, rho_hat, commands, altitude, climb rate, attitude, body rates
 MODE_PANEL = 1  # flight modes and arming, where the log has vehicle_status
 SIMULATION_PANELS = 11  # 8 states (fig. 3), k, rho, P (fig. 4)
+EVENT_Z = 2.5  # the replays' log.events.z: not the default 3, so that the page must read it
 
 
 def _cli(args: list[str]):
@@ -45,6 +46,7 @@ def runs(tmp_path_factory):
     folder = tmp_path_factory.mktemp("report")
     data = read_yaml(packaged_config("px4-quadx"))
     data["sim"]["duration"] = 14.0
+    data.setdefault("log", {}).setdefault("events", {})["z"] = EVENT_Z
     config = folder / "replay.yaml"
     paths = {}
     for name, faults, seed in (
@@ -89,6 +91,19 @@ def _cells(page: str, table: int = 0) -> list[list[str]]:
         [html.unescape(re.sub(r"<[^>]+>", "", c)) for c in re.findall(r"<td[^>]*>(.*?)</td>", r)]
         for r in rows
     ]
+
+
+def _header_rows(page: str) -> dict[str, str]:
+    """The page header's rows (text)."""
+    pairs = re.findall(r"<dt>(.*?)</dt><dd>(.*?)</dd>", page, re.S)
+    return {html.unescape(k): html.unescape(v) for k, v in pairs}
+
+
+def _titles(page: str) -> list[str]:
+    """The texts (titles) of the page's Bokeh models, decoded from the embedded document (a
+    JavaScript string of HTML-escaped JSON: its backslashes doubled)."""
+    raw = re.findall(r'"text":"((?:[^"\\]|\\.)*)"', page)
+    return [html.unescape(json.loads(f'"{t.replace(chr(92) * 2, chr(92))}"')) for t in raw]
 
 
 def _figures(page: str) -> int:
@@ -141,29 +156,24 @@ def test_envelope_rows_keep_each_span_extremes(n, spans):
 # ---------------------------------------------------------------- the pages
 
 
+def _events_csv(path: Path) -> list[dict[str, str]]:
+    return list(csv.DictReader(path.with_name(f"{path.stem}-events.csv").open()))
+
+
 def test_replay_page_header_events_and_panels(runs):
     path = runs["step"]
     page = path.with_suffix(".html").read_text()
     s = _summary(path)
-    with h5py.File(path) as f:
-        start = float(f.attrs["log_start_timestamp_us"]) / 1e6  # the ULog's first timestamp
-    assert start < BOOT_OFFSET <= s["window"][0]
-    expected = [
-        [
-            str(e["rotor"]),
-            f"{e['onset'] - start:.2f}",
-            f"{e['end'] - start:.2f}" if e["end"] is not None else "",
-            f"{e['health']:.2f} [{e['health_low']:.2f}, {e['health_high']:.2f}]",
-            e["ended"],
-        ]
-        for e in s["events"]
-    ]
-    assert [row[0] for row in expected] == ["2"]
-    assert _cells(page) == expected
+    with h5py.File(path) as f:  # the ULog's first timestamp: 0, the log clock's
+        assert f.attrs["log_start_timestamp_us"] == 0
+    assert [row[0] for row in _cells(page)] == ["2"]
+    header = _header_rows(page)
+    assert header["times on this page"].startswith("s of the log clock, as the CLI summary")
     scale = s["thrust_scale"]
-    assert f"<dd>{scale['scale']:.3f} ({html.escape(scale['source'])}" in page
-    assert f"{s['window'][0] - start:.2f}-{s['window'][1] - start:.2f} s" in page
-    assert "<dd>smoothed (solid; causal dashed)</dd>" in page
+    lo, hi = scale["window"]
+    assert header["thrust scale"] == f"{scale['scale']:.3f}, {scale['source']} {lo:.1f}-{hi:.1f} s"
+    assert header["estimate shown"] == "smoothed (solid; causal dashed)"
+    assert header["control lost"] == "no" and s["control_lost"] is None
     assert _figures(page) == REPLAY_PANELS
     # the synthetic log has no set-points, no vehicle_status and no multirotor_motor_limits
     assert "The log has no set-points" in page and "The log has no vehicle_status" in page
@@ -172,10 +182,105 @@ def test_replay_page_header_events_and_panels(runs):
     assert page.count("<script") >= 2 and "Bokeh" in page  # BokehJS inlined, then the plots
 
 
+@pytest.mark.parametrize("start_us", [3_210_000, 0, None])
+def test_replay_page_times_say_their_clock(runs, tmp_path, start_us):
+    """The panels are on the log's-start clock (Flight Review's); every time in the header
+    and the events table gives the log clock too, the CLI's and the events CSV's (once, where
+    the two clocks are one: the log starts at 0 of it, or has no start timestamp)."""
+    path = tmp_path / "clock.h5"
+    shutil.copy(runs["step"], path)
+    shutil.copy(runs["step"].with_name("step-events.csv"), tmp_path / "clock-events.csv")
+    with h5py.File(path, "a") as f:
+        if start_us is None:
+            del f.attrs["log_start_timestamp_us"]
+        else:
+            f.attrs["log_start_timestamp_us"] = start_us
+    assert _cli(["report", path]).exit_code == 0
+    page = path.with_suffix(".html").read_text()
+    s = _summary(path)
+    start = (start_us or 0) / 1e6
+
+    def at(t: float) -> str:
+        return f"{t - start:.2f} s (log clock {t:.2f} s)" if start else f"{t:.2f} s"
+
+    def times(t: float | None) -> list[str]:
+        if t is None:
+            return ["", ""] if start else [""]
+        return [f"{t - start:.2f}", f"{t:.2f}"] if start else [f"{t:.2f}"]
+
+    expected = [
+        [
+            str(e["rotor"]),
+            *times(e["onset"]),
+            *times(e["end"]),
+            f"{e['health']:.2f} [{e['health_low']:.2f}, {e['health_high']:.2f}]",
+            e["ended"],
+        ]
+        for e in s["events"]
+    ]
+    cells = _cells(page)
+    assert cells == expected and len(cells) == 1
+    # the onsets in log clock are the events CSV's
+    assert [(r["rotor"], f"{float(r['onset_s']):.2f}") for r in _events_csv(path)] == [
+        (row[0], row[-5 if start else -4]) for row in cells
+    ]
+    assert ("<th>onset, log clock (s)</th>" in page) == bool(start)
+    header = _header_rows(page)
+    clock = header["times on this page"]
+    if start:
+        assert clock.startswith(
+            f"s from the log's start (its first timestamp, log clock {start:.2f} s)"
+        )
+    else:
+        assert clock.startswith("s of the log clock") and ("no start timestamp" in clock) == (
+            start_us is None
+        )
+    w = s["window"]
+    span = f"{w[0] - start:.2f}-{w[1] - start:.2f} s"
+    span += f" (log clock {w[0]:.2f}-{w[1]:.2f} s)" if start else ""
+    assert header["flight window"] == f"{span}, {w[1] - w[0]:.1f} s ({s['window_source']})"
+    assert header["capability P min"].startswith(
+        f"{s['capability_min']:.3f} at {at(s['capability_min_time'])}: "
+    )
+    landed = s["touchdown"]
+    assert header["touch-down"] == (
+        f"at {at(landed)}" if landed is not None else "none at the window's end"
+    )
+    axis = "t (s from the log's start)" if start else "t (s of the log clock)"
+    assert f'"axis_label":"{axis}' in html.unescape(page)
+
+
+def test_health_band_is_the_events_interval(runs):
+    """The health panel's band is k_hat -+ z sigma with the event rule's z (the file's
+    log.events.z) and sigma with the log's healthy scatter (a NumPy reference): over an
+    event its median half-width is the half-width of the event's interval."""
+    from quadcap import report
+    from quadcap.formats import replay as replay_format
+
+    r = replay_format.read(runs["step"])
+    k, k_std = r.arrays["smoothed/k"], r.arrays["smoothed/k_std"]
+    lo, hi, scatter = report.health_band(k, k_std, EVENT_Z)
+    loss = (1.0 - k)[np.isfinite(k)]
+    assert scatter == pytest.approx(np.quantile(loss, 0.75) / 0.674, rel=1e-12)
+    half = EVENT_Z * np.sqrt(k_std**2 + scatter**2)
+    np.testing.assert_allclose(lo, np.clip(k - half, 0, 1))
+    np.testing.assert_allclose(hi, np.clip(k + half, 0, 1))
+    events = r.summary["events"]
+    assert events and all(0 < e["health_low"] and e["health_high"] < 1 for e in events)
+    for e in events:
+        end = e["end"] if e["end"] is not None else r.time[-1]
+        rows = (r.time >= e["onset"]) & (r.time <= end)
+        band = np.nanmedian(half[rows, e["rotor"] - 1])
+        assert band == pytest.approx(e["health_high"] - e["health"], rel=0.05)
+    page = runs["step"].with_suffix(".html").read_text()
+    assert any(f"±{EVENT_Z:g}σ band as in the events' intervals" in t for t in _titles(page))
+    assert f"Health band: k̂ ± {EVENT_Z:g}σ (log.events.z)" in html.unescape(page)
+
+
 def test_simulation_epsilon_and_fit_pages(runs, tmp_path):
     page = runs["simulation"].with_suffix(".html").read_text()
     s = _summary(runs["simulation"])
-    assert ["fault_onset", f"{s['fault_onset']:.4g}"] in _cells(page)
+    assert ["fault_onset", f"{s['fault_onset']:.3f}"] in _cells(page)  # as the CLI prints it
     assert _figures(page) == SIMULATION_PANELS
     out = tmp_path / "eps.html"
     assert _cli(["report", runs["epsilon"], "-o", out]).exit_code == 0
@@ -213,12 +318,13 @@ def test_fleet_page_links_every_page(runs, tmp_path):
     for row, path in zip(rows[:2], files[:2], strict=True):
         s = _summary(path)
         events = s["events"]
-        assert row[2] == f"{s['window'][1] - s['window'][0]:.1f}"
-        assert row[3] == str(len(events))
+        assert row[2] == s["estimate"] == "smoothed"
+        assert row[3] == f"{s['window'][1] - s['window'][0]:.1f}"
+        assert row[4] == str(len(events))
         worst = min(events, key=lambda e: e["health"]) if events else None
-        assert row[4] == (str(worst["rotor"]) if worst else "")
-        assert row[6] == f"{s['capability_min']:.3f}"
-    assert rows[1][3] == "0" and rows[2][1] == "simulation"
+        assert row[5] == (str(worst["rotor"]) if worst else "")
+        assert row[7] == f"{s['capability_min']:.3f}"
+    assert rows[1][4] == "0" and rows[2][1] == "simulation" and rows[2][2] == ""
     # Again without --force: refused, nothing changed.
     before = out.read_bytes()
     again = _cli(["report", *files, "-o", out])
@@ -235,8 +341,14 @@ def test_replay_report_of_several_logs_lists_the_failed_one(runs, tmp_path):
     config = tmp_path / "replay.yaml"  # any px4-quadx config reads the log
     config.write_text(yaml.safe_dump(read_yaml(packaged_config("px4-quadx"))))
     result = _cli(["replay", ulg, bad, "--config", config, "-o", folder, "--workers", 1,
-                   "--report"])  # fmt: skip
+                   "--report", "--json"])  # fmt: skip
     assert result.exit_code == 1
+    # --json: a list of one object per log, as --help says
+    printed = json.loads(result.stdout)
+    assert isinstance(printed, list) and len(printed) == 2
+    assert printed[0]["log"]["file"] == str(ulg) and printed[0]["events"]
+    assert set(printed[1]) == {"log", "error"} and printed[1]["log"].endswith("broken.ulg")
+    assert "a list of one object per log" in " ".join(_cli(["replay", "--help"]).output.split())
     assert sorted(p.name for p in folder.iterdir()) == [
         "events.csv",
         "report.html",
@@ -244,8 +356,8 @@ def test_replay_report_of_several_logs_lists_the_failed_one(runs, tmp_path):
         "step.html",
     ]
     rows = _cells((folder / "report.html").read_text())
-    assert rows[0][0] == "step" and rows[0][7] == "ok"
-    assert rows[1][0].endswith("broken.ulg") and "not a readable ULog file" in rows[1][7]
+    assert rows[0][0] == "step" and rows[0][8] == "ok"
+    assert rows[1][0].endswith("broken.ulg") and "not a readable ULog file" in rows[1][8]
 
 
 @pytest.mark.parametrize(
@@ -467,6 +579,16 @@ def test_real_log_page_shows_every_panel(browser, tmp_path, log, config, panels,
     assert f"Saturation: {saturation}" in text
     assert ("offboard" in text) == (panels > REPLAY_PANELS)
     assert ("The log has no set-points" in text) == (config == "px4-quadx")
+    # the header's times and the events' log clock are the CLI's (RflyMAD: from the log's start)
+    s, header = _summary(out), _header_rows(page_path.read_text())
+    landed = s["touchdown"]
+    assert (landed is not None) == (config == "px4-quadx")  # RflyMAD's ends in free fall
+    assert header["touch-down"] == (
+        "none at the window's end" if landed is None else f"at {landed:.2f} s"
+    )
+    onsets = [f"{float(r['onset_s']):.2f}" for r in _events_csv(out)]
+    column = 2 if config == "rflymad-hil" else 1
+    assert [row[column] for row in _cells(page_path.read_text())] == onsets
     page, errors, remote = _open(browser, page_path)
     try:
         _rendered(page, panels)

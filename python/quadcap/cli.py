@@ -488,11 +488,14 @@ def simulate(
 @click.option(
     "--separate",
     is_flag=True,
-    help="Figures 3 and 4 as two files, <output stem>-fig3.png and -fig4.png.",
+    help="Figures 3 and 4 as two files, <output stem>-fig3.png and -fig4.png (simulate "
+    "files only).",
 )
 @force_option
 def plot(results: str, output: str | None, dpi: int, separate: bool, force: bool) -> None:
-    """Plot RESULTS (from `quadcap simulate`): the paper's figures 3 and 4."""
+    """Plot RESULTS: a `quadcap simulate` file as the paper's figures 3 and 4, a `quadcap
+    replay` file as one figure of its own (k_hat with the fault events, rho_hat, P, motor
+    commands, altitude and climb rate, attitude; t in s of the log clock)."""
     from quadcap.formats.hdf5 import together
     from quadcap.plotting import check_image_suffix, figure_paths, plot_results, results_kind
 
@@ -566,7 +569,13 @@ def plot(results: str, output: str | None, dpi: int, separate: bool, force: bool
     help=REPORT_HELP + " Several logs: each log's page and report.html, the fleet page.",
 )
 @force_option
-@json_option
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print the summary as JSON: one object for one log; for several (or a folder of "
+    "several), a list of one object per log, in order ({log, error} for a log that failed).",
+)
 @quiet_option
 def replay(
     logs: tuple[str, ...],

@@ -8,8 +8,13 @@ Choices:
 - Long files are decimated per trace through the envelope of `formats.simulation`
   (`envelope_rows`, SPANS spans): each span keeps its extremes, so each pixel column spans
   what every row would have drawn; values travel as float32.
-- A replay page shows time from the log's start (the ULog's first timestamp; the log clock,
-  since boot, where the log has none), the log clock in the hover read-out; angles in degrees.
+- A replay page's panels show time from the log's start (t = 0 at the ULog's first timestamp,
+  as Flight Review does; the log clock where the log has none). Every other output (the CLI
+  summary, --json, the events CSV, `quadcap plot`) is on the log clock (s since boot), so the
+  header names the page's clock once, and every time in the header and the events table gives
+  the log clock beside it ("19.13 s (log clock 58.04 s)"), as the hover read-out does; angles
+  in degrees. The health bands are the events' intervals' (k_hat +- z sigma, z the event
+  rule's, sigma with the log's healthy scatter: diagnosis.fault_events).
   Set-points, flight modes and arming come from the results file where the log had them
   (`setpoint/x`, `status/`); a panel the log cannot fill says so in a note. Saturation is
   PX4's own (`multirotor_motor_limits`: valid, and a motor at its upper or lower limit) where
@@ -32,9 +37,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from quadcap import interrupt
 from quadcap.airframe import STATE_UNITS, STATES
+from quadcap.config import EVENTS, EventRule
+from quadcap.diagnosis import healthy_scatter
 from quadcap.formats import epsilon as epsilon_format
 from quadcap.formats import fit as fit_format
 from quadcap.formats import hdf5
@@ -49,7 +57,6 @@ PANEL_HEIGHT = 210  # px
 # Okabe-Ito (bokeh.palettes.Colorblind8) in the order blue, orange, green, vermillion, ...
 PALETTE = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#56B4E9", "#CC79A7", "#F0E442", "#000000")
 GREY = "#777777"
-SIGMAS = 2.0  # the uncertainty bands: k_hat +- 2 standard deviations, clipped to [0, 1]
 FLEET_PAGE = "report.html"
 
 
@@ -247,13 +254,22 @@ def _num(value: Any, digits: int = 3) -> str:
     return f"{value:.{digits}f}" if isinstance(value, float) else str(value)
 
 
+def _is_time(key: str) -> bool:
+    """A summary key whose value is a time in s (a simulation's: fault_onset, crash_time, ...)."""
+    return key in ("duration", "fault_onset") or key.endswith("_time")
+
+
 def _summary_table(summary: dict[str, Any]) -> str:
-    """The scalar entries of a summary (numbers to 4 significant digits)."""
+    """The scalar entries of a summary: times to the ms as the CLI summary prints them, other
+    numbers to 4 significant digits."""
     rows = []
     for key, value in summary.items():
         if isinstance(value, (dict, list)):
             continue
-        text = f"{value:.4g}" if isinstance(value, float) else "" if value is None else str(value)
+        digits = ".3f" if _is_time(key) else ".4g"
+        text = (
+            f"{value:{digits}}" if isinstance(value, float) else "" if value is None else str(value)
+        )
         rows.append((key, text))
     return _table(("summary", "value"), rows)
 
@@ -420,15 +436,53 @@ def _runs_of(t: np.ndarray, values: np.ndarray) -> list[tuple[float, float, floa
     return out
 
 
-def _log_start(r: sim.Results) -> tuple[float, str]:
-    """The log clock at the log's start (s) and what it is."""
+@dataclass(frozen=True)
+class _Clock:
+    """A replay page's time: the log clock (s since boot) less `offset`, the log clock at the
+    log's start (0: the page is on the log clock)."""
+
+    offset: float
+    axis: str  # the panels' time-axis label
+    what: str  # the header's line on the clock
+
+    def at(self, t: float, digits: int = 2) -> str:
+        """A log-clock time as the page shows it, the log clock beside it where they differ."""
+        page = f"{t - self.offset:.{digits}f} s"
+        return page if self.offset == 0 else f"{page} (log clock {t:.{digits}f} s)"
+
+    def span(self, lo: float, hi: float, digits: int = 2) -> str:
+        page = f"{lo - self.offset:.{digits}f}-{hi - self.offset:.{digits}f} s"
+        if self.offset == 0:
+            return page
+        return f"{page} (log clock {lo:.{digits}f}-{hi:.{digits}f} s)"
+
+
+# Where the log-clock times of the other outputs are.
+_OTHERS = "the CLI summary, --json, the events CSV and quadcap plot"
+
+
+def _clock(r: sim.Results) -> _Clock:
+    """The page's clock: from the log's start (the ULog's first timestamp), else the log's."""
     start_us = r.attrs.get(replay_format.IDENTITY_PREFIX + "start_timestamp_us")
-    if isinstance(start_us, (int, np.integer)) and not isinstance(start_us, bool):
-        return float(start_us) / 1e6, "from the log's start"
-    return 0.0, "of the log clock (the log has no start timestamp)"
+    if not isinstance(start_us, (int, np.integer)) or isinstance(start_us, bool):
+        return _Clock(
+            0.0,
+            "t (s of the log clock)",
+            f"s of the log clock (since boot; the log has no start timestamp), as {_OTHERS} "
+            "show them",
+        )
+    offset = float(start_us) / 1e6
+    if offset == 0:
+        return _Clock(0.0, "t (s of the log clock)", f"s of the log clock, as {_OTHERS} show them")
+    return _Clock(
+        offset,
+        "t (s from the log's start)",
+        f"s from the log's start (its first timestamp, log clock {offset:.2f} s), as Flight "
+        f"Review shows them; in parentheses the log clock (s since boot) that {_OTHERS} use",
+    )
 
 
-def _replay_header(r: sim.Results, path: Path, offset: float) -> list[tuple[str, str]]:
+def _replay_header(r: sim.Results, path: Path, clock: _Clock) -> list[tuple[str, str]]:
     s, attrs = r.summary, r.attrs
     log = s.get("log", {})
     name = log.get("log_name") or Path(str(log.get("file", path))).name
@@ -436,48 +490,64 @@ def _replay_header(r: sim.Results, path: Path, offset: float) -> list[tuple[str,
     version = log.get("ver_sw_release") or log.get("ver_sw") or "not logged"
     window = s.get("window") or [float(r.time[0]), float(r.time[-1])]
     scale = s.get("thrust_scale") or {}
-    scale_text = (
-        f"{scale['scale']:.3f} ({scale.get('source', '')}"
-        + (
-            f", {scale['window'][0] - offset:.1f}-{scale['window'][1] - offset:.1f} s"
-            if scale.get("window")
-            else ""
+    scale_text = "none"
+    if scale.get("scale") is not None:
+        hover = scale.get("window")
+        source = scale.get("source", "")
+        scale_text = (
+            f"{scale['scale']:.3f}, {source} {clock.span(hover[0], hover[1], 1)}"
+            if hover
+            else f"{scale['scale']:.3f} ({source})"
         )
-        + ")"
-        if scale.get("scale") is not None
-        else "none"
-    )
     lost = s.get("control_lost")
-    return [
+    rows = [
         ("log", str(name)),
         ("file", str(log.get("file", ""))),
         ("vehicle", vehicle or "not logged"),
         ("PX4 version", str(version)),
         ("date", str(log.get("start_time") or "not logged")),
+        ("times on this page", clock.what),
         (
             "flight window",
-            f"{window[0] - offset:.2f}-{window[1] - offset:.2f} s "
-            f"({window[1] - window[0]:.1f} s, {s.get('window_source', '')})",
+            f"{clock.span(window[0], window[1])}, {window[1] - window[0]:.1f} s "
+            f"({s.get('window_source', '')})",
         ),
         ("estimate shown", _shown_text(s)),
         ("thrust scale", scale_text),
         ("P against", str(s.get("reference", ""))),
-        (
-            "control lost",
-            f"{lost['time'] - offset:.2f} s ({lost['reason']})" if lost else "no",
-        ),
-        ("capability P min", _capability_text(s, offset)),
+        ("control lost", f"at {clock.at(lost['time'])}, {lost['reason']}" if lost else "no"),
+    ]
+    if "touchdown" in s:  # files before it have none
+        landed = s["touchdown"]
+        landing = f"at {clock.at(landed)}" if landed is not None else "none at the window's end"
+        rows.append(("touch-down", landing))
+    rows += [
+        ("capability P min", _capability_text(s, clock)),
+        ("hover infeasible", _infeasible_text(s, clock)),
         ("created", f"{attrs.get('created', '')}, quadcap {attrs.get('quadcap_version', '')}"),
     ]
+    return rows
 
 
-def _capability_text(summary: dict[str, Any], offset: float) -> str:
-    """The least P, when, and why (replay.shortfall_lines; older files: the number alone)."""
-    text = _num(summary.get("capability_min"))
-    short, at = summary.get("capability_shortfall"), summary.get("capability_min_time")
-    if short is None or at is None:
-        return text
-    return f"{text} at {at - offset:.2f} s: " + "; ".join(shortfall_lines(short))
+def _capability_text(summary: dict[str, Any], clock: _Clock) -> str:
+    """The least P, when, and why (replay.shortfall_lines; older files: no why)."""
+    p_min, at = summary.get("capability_min"), summary.get("capability_min_time")
+    if p_min is None:
+        return "n/a (nothing assessable)"
+    text = _num(p_min) + (f" at {clock.at(at)}" if at is not None else "")
+    short = summary.get("capability_shortfall")
+    return text if short is None else f"{text}: " + "; ".join(shortfall_lines(short))
+
+
+def _infeasible_text(summary: dict[str, Any], clock: _Clock) -> str:
+    """The time hover was infeasible, as the CLI summary says it (replay.format_summary)."""
+    spans = summary.get("hover_infeasible", [])
+    total = sum(b - a for a, b, *_ in spans)
+    if not spans:
+        return "no"
+    if len(spans) == 1:
+        return f"{total:.2f} s, at {clock.at(spans[0][0])}"
+    return f"{total:.2f} s in {len(spans)} intervals, the first at {clock.at(spans[0][0])}"
 
 
 def _shown_text(summary: dict[str, Any]) -> str:
@@ -486,24 +556,62 @@ def _shown_text(summary: dict[str, Any]) -> str:
     return f"{shown} (solid; {other} dashed)"
 
 
-def _events_table(summary: dict[str, Any], offset: float) -> str:
+def _events_table(summary: dict[str, Any], clock: _Clock) -> str:
+    """The events, times on the page's clock; where that is not the log clock, the log clock's
+    (the events CSV's onset_s and end_s) in columns of their own."""
     events = summary.get("events", [])
     if not events:
         return "<p>No fault events.</p>"
+    both = clock.offset != 0
     rows = []
     for e in events:
-        end = e.get("end")
+        times = []
+        for t in (e["onset"], e.get("end")):
+            if t is None:
+                times.append([("", ""), ("", "")])
+            else:
+                times.append([(f"{t - clock.offset:.2f}", t), (f"{t:.2f}", t)])
+        onset, end = times
         rows.append(
             (
                 e["rotor"],
-                (f"{e['onset'] - offset:.2f}", e["onset"]),
-                (f"{end - offset:.2f}" if end is not None else "", end if end is not None else ""),
+                *(onset if both else onset[:1]),
+                *(end if both else end[:1]),
                 f"{e['health']:.2f} [{e['health_low']:.2f}, {e['health_high']:.2f}]",
                 e.get("ended", ""),
             )
         )
-    header = ("rotor", "onset (s)", "end (s)", "health [interval]", "ended")
-    return _table(header, rows, "sortable")
+    if both:
+        times_header: tuple[str, ...] = (
+            "onset (s)",
+            "onset, log clock (s)",
+            "end (s)",
+            "end, log clock (s)",
+        )
+    else:
+        times_header = ("onset (s)", "end (s)")
+    return _table(("rotor", *times_header, "health [interval]", "ended"), rows, "sortable")
+
+
+def _event_z(r: sim.Results) -> tuple[float, str]:
+    """The event rule's z (log.events.z of the file's config: what the events' intervals used)
+    and where it came from."""
+    try:
+        data = yaml.safe_load(str(r.attrs.get("config", ""))) or {}
+        events = (data.get("log") or {}).get("events")
+        return float(EVENTS.read(events, "log.events")["z"]), "log.events.z"
+    except (yaml.YAMLError, ConfigError, AttributeError):
+        return EventRule.z, "the default log.events.z: the file's config is unreadable"
+
+
+def health_band(k: np.ndarray, k_std: np.ndarray, z: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """The health band k_hat -+ z sigma, clipped to [0, 1], with sigma^2 = k_std^2 + s^2, s
+    the log's healthy scatter over the rows k_hat has (outside them it is NaN): the sigma of
+    the fault events' intervals (diagnosis.fault_events, whose interval is the event's median
+    k_hat -+ z times its median sigma). NaN k_std: no band. Returns (low, high, s)."""
+    scatter = healthy_scatter(k, np.ones(len(k), dtype=bool))
+    half = z * np.sqrt(k_std**2 + scatter**2)
+    return np.clip(k - half, 0, 1), np.clip(k + half, 0, 1), scatter
 
 
 def _saturation(logged: np.ndarray, summary: dict[str, Any], pwm: bool) -> np.ndarray:
@@ -558,9 +666,10 @@ def _replay_page(path: Path) -> str:
 
     r = replay_format.read(path)
     a, s = r.arrays, r.summary
-    clock0, time_what = _log_start(r)
+    clock = _clock(r)
+    clock0 = clock.offset
     t = r.time - clock0
-    axes = _Axes(Range1d(float(t[0]), float(t[-1])), clock0, f"t (s {time_what})")
+    axes = _Axes(Range1d(float(t[0]), float(t[-1])), clock0, clock.axis)
     smoothed = replay_format.SMOOTHED_K in a
     shown = "smoothed" if smoothed and s.get("estimate") == "smoothed" else "causal"
     m = a[replay_format.ESTIMATE_K].shape[1]
@@ -570,21 +679,23 @@ def _replay_page(path: Path) -> str:
     outside = [[lo - clock0, hi - clock0] for lo, hi, *_ in s.get("outside_hover_model", [])]
     notes = []
 
-    # rotor health, smoothed and causal, with bands; events shaded
+    # rotor health, smoothed and causal, the shown one with the events' band; events shaded
+    z, z_source = _event_z(r)
     ph = _panel(axes, "rotor health k̂ (1 = healthy)", height=260, y_range=(-0.05, 1.1))
     _shade(ph, outside, GREY, 0.12)
     lines = []
     estimates = [("causal", replay_format.ESTIMATE_K, replay_format.ESTIMATE_K_STD)]
     if smoothed:
         estimates.append(("smoothed", replay_format.SMOOTHED_K, replay_format.SMOOTHED_K_STD))
+    scatter = math.nan
     for name, key_k, key_std in estimates:
         main = name == shown
+        k_all = a[key_k]
+        lo, hi, s_k = health_band(k_all, a.get(key_std, np.full_like(k_all, np.nan)), z)
+        scatter = s_k if main else scatter
         for i in range(m):
             c = PALETTE[i % len(PALETTE)]
-            k = a[key_k][:, i]
-            std = a.get(key_std, np.full_like(k, np.nan))[:, i]
-            lo, hi = np.clip(k - SIGMAS * std, 0, 1), np.clip(k + SIGMAS * std, 0, 1)
-            src = _source(t, k=k, lo=lo, hi=hi)
+            src = _source(t, k=k_all[:, i], lo=lo[:, i], hi=hi[:, i])
             label = f"rotor {i + 1}" if main else f"rotor {i + 1} {name}"
             if main:
                 ph.varea(
@@ -618,8 +729,13 @@ def _replay_page(path: Path) -> str:
         _shade(ph, [[e["onset"] - clock0, end - clock0]], c, 0.18)
     _hover(ph, axes, lines, [("k̂", "@k{0.000}"), ("band", "@lo{0.00} - @hi{0.00}")])
     ph.title.text = (
-        f"rotor health ({shown} thick, ±{SIGMAS:g}σ band; shaded: fault events, "
-        "grey: outside the hover model)"
+        f"rotor health ({shown} thick, ±{z:g}σ band as in the events' intervals; shaded: fault "
+        "events, grey: outside the hover model)"
+    )
+    notes.append(
+        f"Health band: k̂ ± {z:g}σ ({z_source}), σ² = k_std² + s², s = {scatter:.2g} the log's "
+        "healthy scatter: the σ of the events' intervals, which are an event's median k̂ ± "
+        f"{z:g} times its median σ."
     )
 
     # capability P and rho_hat, hover infeasible shaded
@@ -737,11 +853,12 @@ def _replay_page(path: Path) -> str:
     else:
         panels.append(mode)
 
+    header = _replay_header(r, path, clock)
     body = (
-        f"<h1>quadcap replay: {html.escape(str(_replay_header(r, path, clock0)[0][1]))}</h1>"
-        + _header(_replay_header(r, path, clock0)[1:])
+        f"<h1>quadcap replay: {html.escape(header[0][1])}</h1>"
+        + _header(header[1:])
         + "<h2>Fault events</h2>"
-        + _events_table(s, clock0)
+        + _events_table(s, clock)
         + "".join(f"<p class='note'>{html.escape(n)}</p>" for n in notes)
         + "<h2>Panels</h2><p class='note'>Drag to pan, wheel to zoom the time axis (linked), "
         "click a legend entry to hide its trace.</p>"
@@ -766,6 +883,7 @@ def fleet_row(path: Path, page: str) -> dict[str, Any]:
         row.update(
             log=(summary.get("log") or {}).get("log_name") or path.stem,
             duration=window[1] - window[0],
+            estimate=summary.get("estimate", ""),
             events=len(events),
             worst=worst,
             capability_min=summary.get("capability_min"),
@@ -775,6 +893,7 @@ def fleet_row(path: Path, page: str) -> dict[str, Any]:
 
 
 def fleet_html(rows: Sequence[dict[str, Any]]) -> str:
+    """The fleet page of `fleet_row` rows (and error rows)."""
     table = []
     for row in rows:
         link = (
@@ -789,6 +908,7 @@ def fleet_html(rows: Sequence[dict[str, Any]]) -> str:
             (
                 link,
                 row.get("kind", ""),
+                row.get("estimate", ""),
                 (_num(duration, 1), duration if duration is not None else ""),
                 (row.get("events", ""), row.get("events", "")),
                 (worst["rotor"] if worst else "", worst["rotor"] if worst else ""),
@@ -805,6 +925,7 @@ def fleet_html(rows: Sequence[dict[str, Any]]) -> str:
     header = (
         "log",
         "kind",
+        "estimate",
         "duration (s)",
         "events",
         "worst rotor",
@@ -816,8 +937,9 @@ def fleet_html(rows: Sequence[dict[str, Any]]) -> str:
     body = (
         f"<h1>quadcap report: {len(rows)} results</h1>"
         + (f"<p class='error'>{failed} could not be assessed.</p>" if failed else "")
-        + "<p class='note'>Click a column header to sort; a log's name opens its page.</p>"
-        + _table(header, table, "sortable")
+        + "<p class='note'>Click a column header to sort; a log's name opens its page. "
+        "estimate: the one a replay's events, health and P come from (smoothed, or causal after "
+        "replay --causal).</p>" + _table(header, table, "sortable")
     )
     return _document("quadcap fleet report", body)
 
@@ -915,7 +1037,7 @@ def _simulation_page(path: Path) -> str:
     fig4.append(pp)
     for p in fig4:
         events(p)
-    legend = ", ".join(f"{k.replace('_', ' ')} {s[k]:.3g} s" for k, _ in marks)
+    legend = ", ".join(f"{k.replace('_', ' ')} {s[k]:.3f} s" for k, _ in marks)
     body = (
         f"<h1>quadcap simulate: {html.escape(path.name)}</h1>"
         + _summary_table(s)
