@@ -10,11 +10,11 @@ Choices:
   what every row would have drawn; values travel as float32.
 - A replay page's panels show time from the log's start (t = 0 at the ULog's first timestamp,
   as Flight Review does; the log clock where the log has none). Every other output (the CLI
-  summary, --json, the events CSV, `quadcap plot`) is on the log clock (s since boot), so the
-  header names the page's clock once, and every time in the header and the events table gives
-  the log clock beside it ("19.13 s (log clock 58.04 s)"), as the hover read-out does; angles
-  in degrees. The health bands are the events' intervals' (k_hat +- z sigma, z the event
-  rule's, sigma with the log's healthy scatter: diagnosis.fault_events).
+  summary and its JSON, the events CSV, `quadcap plot`) is on the log clock (s since boot),
+  so the header names the page's clock once, and every time in the header and the events
+  table gives the log clock beside it ("19.13 s (log clock 58.04 s)"), as the hover read-out
+  does; angles in degrees. The health bands are the events' intervals' (k_hat +- z sigma, z
+  the event rule's, sigma with the log's healthy scatter: diagnosis.fault_events).
   Set-points, flight modes and arming come from the results file where the log had them
   (`setpoint/x`, `status/`); a panel the log cannot fill says so in a note. Saturation is
   PX4's own (`multirotor_motor_limits`: valid, and a motor at its upper or lower limit) where
@@ -458,7 +458,7 @@ class _Clock:
 
 
 # Where the log-clock times of the other outputs are.
-_OTHERS = "the CLI summary, --json, the events CSV and quadcap plot"
+_OTHERS = "the CLI summary and its JSON, the events CSV and quadcap plot"
 
 
 def _clock(r: sim.Results) -> _Clock:
@@ -938,8 +938,8 @@ def fleet_html(rows: Sequence[dict[str, Any]]) -> str:
         f"<h1>quadcap report: {len(rows)} results</h1>"
         + (f"<p class='error'>{failed} could not be assessed.</p>" if failed else "")
         + "<p class='note'>Click a column header to sort; a log's name opens its page. "
-        "estimate: the one a replay's events, health and P come from (smoothed, or causal after "
-        "replay --causal).</p>" + _table(header, table, "sortable")
+        "estimate: the one a replay's events, health and P come from (smoothed, or causal for a "
+        "causal replay).</p>" + _table(header, table, "sortable")
     )
     return _document("quadcap fleet report", body)
 
