@@ -366,7 +366,7 @@ REPLAY_FIGSIZE = (11.0, 14.0)  # inches
 @dataclass(frozen=True)
 class ReplaySeries:
     """The estimate a replay figure shows: the one its summary's events and intervals come
-    from (`estimate`, smoothed unless the replay was --causal), and the other one's k_hat for
+    from (`estimate`, smoothed unless the replay was causal), and the other one's k_hat for
     comparison (None: the file holds only one)."""
 
     estimate: str
