@@ -1,7 +1,10 @@
 """Cost of the fixed-interval smoother of `quadcap replay` on a 4-minute synthetic PX4 log
 (body rates at 250 Hz, 60,000 clock steps): the C++ replay with and without the backward
 pass; the backward pass against its NumPy port (tests/reference_replay.py: `rts`), target >=
-100x, the C++ side timed with the assessment at the smoothed estimate (an upper bound); and
+100x, the C++ side timed by the core itself (`smoothing_seconds`, the backward pass alone, as
+the port) and, as an upper bound, as the cost of smoothing in the replay (the backward pass,
+the records and the assessment at the smoothed estimate); the same with the core's baseline
+x86-64 kernels (QUADCAP_CPU=baseline, in a process of its own), for CPUs without AVX2; and
 `quadcap replay` end to end (read, align, the diagnosis with its three passes, write), target
 <= 1 s, as a ratio to one causal pass read to write.
 
@@ -12,6 +15,9 @@ The NumPy port runs only the first steps (the machine is shared).
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -34,7 +40,13 @@ def main() -> None:
         causal_spec.smooth = False
         _core.run_replay(spec, flight.x, flight.f)  # warm
         causal = best_of(lambda: _core.run_replay(causal_spec, flight.x, flight.f), args.repeats)
-        smoothed = best_of(lambda: _core.run_replay(spec, flight.x, flight.f), args.repeats)
+        backward = []
+
+        def smoothed_run() -> None:
+            backward.append(_core.run_replay(spec, flight.x, flight.f).smoothing_seconds)
+
+        smoothed = best_of(smoothed_run, args.repeats)
+        baseline = baseline_backward(flight, p, args.repeats, Path(tmp))
 
         def end_to_end(smooth: bool) -> None:
             """Read, align, assess and write one log, as `quadcap replay` does, with or
@@ -70,6 +82,7 @@ def main() -> None:
         / n
     )
     stage_step = (smoothed[0] - causal[0]) / steps  # backward pass and smoothed assessment
+    backward_step = min(backward) / steps
 
     print(f"log: {args.minutes:g} min, {steps} clock steps at {1 / flight.dt:.0f} Hz")
     print(
@@ -77,10 +90,15 @@ def main() -> None:
         f"({smoothed[0] / causal[0]:.2f}x the causal run)"
     )
     print(
-        f"smoother: C++ {stage_step * 1e6:.2f} us/step (backward pass and the assessment at "
-        f"the smoothed estimate, an upper bound on the backward pass), NumPy port of the "
-        f"backward pass {numpy_step * 1e6:.0f} us/step ({n} steps): >= "
-        f"{numpy_step / stage_step:.0f}x (target >= 100x)"
+        f"smoother: backward pass C++ {backward_step * 1e6:.2f} us/step, NumPy port "
+        f"{numpy_step * 1e6:.0f} us/step ({n} steps): {numpy_step / backward_step:.0f}x "
+        f"(target >= 100x); baseline x86-64 kernels {baseline / steps * 1e6:.2f} us/step "
+        f"({numpy_step / (baseline / steps):.0f}x)"
+    )
+    print(
+        f"smoothing in the replay: C++ {stage_step * 1e6:.2f} us/step (backward pass, records "
+        f"and the assessment at the smoothed estimate): {numpy_step / stage_step:.0f}x the "
+        f"port of the backward pass alone"
     )
     print(
         f"one C++ pass, read to write: {e2e_smooth:.3f} s with smoothing, {e2e_causal:.3f} s "
@@ -91,6 +109,28 @@ def main() -> None:
         f"smoothed passes, events, write): {e2e_tree:.3f} s (target <= 1 s), "
         f"{e2e_tree / e2e_causal:.2f}x the causal-only pass"
     )
+
+
+def baseline_backward(flight, p, repeats: int, tmp: Path) -> float:
+    """The backward pass's least seconds over `repeats` runs with the core's baseline kernels
+    (QUADCAP_CPU=baseline is read when the core loads: a process of its own)."""
+    np.savez(tmp / "flight.npz", x=flight.x, f=flight.f)
+    (tmp / "config.yaml").write_text(p.config.text)
+    script = f"""
+import numpy as np
+from quadcap import _core, replay
+from quadcap.config import parse_config
+from quadcap.scenario import plan
+from quadcap.schema import read_yaml
+p = plan(parse_config(read_yaml({str(tmp / "config.yaml")!r})))
+data = np.load({str(tmp / "flight.npz")!r})
+spec = replay.build_spec(p, {flight.dt!r})
+print(min(_core.run_replay(spec, data["x"], data["f"]).smoothing_seconds for _ in range({repeats})))
+"""
+    env = {**os.environ, "QUADCAP_CPU": "baseline"}
+    out = subprocess.run([sys.executable, "-c", script], env=env, check=True, text=True,
+                         capture_output=True)  # fmt: skip
+    return float(out.stdout.split()[-1])
 
 
 if __name__ == "__main__":

@@ -4,6 +4,9 @@ NumPy port (tests/reference_replay.py), and what smoothing buys on synthetic log
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -371,3 +374,34 @@ def test_replay_file_holds_the_new_series(quad_step, tmp_path):
             (fmt.SMOOTHED_D, "/channel"),
         ):
             assert f[key].dims[0][0].name == "/time" and f[key].dims[1][0].name == scale, key
+
+
+def test_baseline_and_avx2_builds_agree(short_quad, tmp_path):
+    """The core's 12 x 12 kernels (the filter's prior, the backward step) are built for the
+    baseline x86-64 and for AVX2; QUADCAP_CPU=baseline runs the baseline ones on any CPU. A
+    run in a process that forces them gives this process's series (the AVX2 builds where the
+    CPU has them) to rounding: FMA and the lane order move only the last bits."""
+    config, flight, _ = short_quad
+    p = plan(config)
+    here = _core.run_replay(replay.build_spec(p, flight.dt), flight.x, flight.f)
+    assert here.smoothing_seconds > 0.0
+    np.savez(tmp_path / "flight.npz", x=flight.x, f=flight.f)
+    script = f"""
+import numpy as np
+from quadcap import _core, replay
+from quadcap.config import parse_config
+from quadcap.scenario import plan
+from quadcap.schema import read_yaml
+config = parse_config(read_yaml({str(tmp_path / "config.yaml")!r}))
+data = np.load({str(tmp_path / "flight.npz")!r})
+r = _core.run_replay(replay.build_spec(plan(config), {flight.dt!r}), data["x"], data["f"])
+np.savez({str(tmp_path / "baseline.npz")!r}, x=r.x_smooth, k=r.k_smooth, k_std=r.k_std_smooth,
+         x_hat=r.x_hat, k_hat=r.k_hat)
+"""
+    (tmp_path / "config.yaml").write_text(config.text)
+    env = {**os.environ, "QUADCAP_CPU": "baseline"}
+    subprocess.run([sys.executable, "-c", script], env=env, check=True, timeout=300)
+    baseline = np.load(tmp_path / "baseline.npz")
+    for name, field in (("x", "x_smooth"), ("k", "k_smooth"), ("k_std", "k_std_smooth"),
+                        ("x_hat", "x_hat"), ("k_hat", "k_hat")):  # fmt: skip
+        close(baseline[name], getattr(here, field), 1e-10, name)

@@ -41,7 +41,9 @@ void bind_replay(py::module_& m) {
         .def_readonly("rho_fit_smooth", &ReplayResult::rho_fit_smooth)
         .def_readonly("rho_exact_smooth", &ReplayResult::rho_exact_smooth)
         .def_readonly("x_error_smooth", &ReplayResult::x_error_smooth)
-        .def_readonly("failure_time", &ReplayResult::failure_time);
+        .def_readonly("failure_time", &ReplayResult::failure_time)
+        .def_readonly("smoothing_seconds", &ReplayResult::smoothing_seconds,
+                      "Wall time of the backward pass alone, s (0 without smoothing)");
     m.def(
         "run_replay",
         [](const ReplaySpec& spec, const Eigen::Ref<const Series>& measured,

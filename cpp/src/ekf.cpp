@@ -1,5 +1,8 @@
 #include "quadcap/ekf.hpp"
 
+#include "columns.hpp"
+
+#include <algorithm>
 #include <array>
 
 namespace quadcap {
@@ -47,6 +50,48 @@ std::array<double, kJacobianNonzeros> jacobian_entries(const RigidBody& body, co
     return g;
 }
 
+// F P F^T = M + dt M G^T with M = F P = P + dt G P, and G P = (P G^T)^T as P is symmetric:
+// the sparse products work on contiguous columns, and M^T = P F^T = P + dt P G^T comes first
+// (into pft, the smoother's, when asked). p_prior may alias p.
+template <int W>
+__attribute__((always_inline)) inline void propagate(const double* g, double dt, const double* p,
+                                                   double* pft, double* p_prior) {
+    using V = columns::Columns<W>;
+    constexpr int n = columns::kN;
+    typename V::Column col[n], m[n];
+    for (int j = 0; j < n; ++j) col[j] = V::load(p + j * n);
+    for (int j = 0; j < n; ++j) m[j] = col[j];
+#pragma GCC unroll 25
+    for (int k = 0; k < kJacobianNonzeros; ++k)  // M^T = P + dt P G^T
+        V::add(m[kPattern[k][0]], dt * g[k], col[kPattern[k][1]]);
+    double mt[n * n];
+    for (int j = 0; j < n; ++j) V::store(m[j], mt + j * n);
+    if (pft != nullptr) std::copy(mt, mt + n * n, pft);
+    double mm[n * n];
+    for (int j = 0; j < n; ++j)
+        for (int i = 0; i < n; ++i) mm[j * n + i] = mt[i * n + j];
+    for (int j = 0; j < n; ++j) col[j] = V::load(mm + j * n);
+    for (int j = 0; j < n; ++j) m[j] = col[j];
+#pragma GCC unroll 25
+    for (int k = 0; k < kJacobianNonzeros; ++k)  // M + dt M G^T
+        V::add(m[kPattern[k][0]], dt * g[k], col[kPattern[k][1]]);
+    for (int j = 0; j < n; ++j) V::store(m[j], p_prior + j * n);
+}
+
+using Propagate = void (*)(const double*, double, const double*, double*, double*);
+
+void propagate_baseline(const double* g, double dt, const double* p, double* pft,
+                        double* p_prior) {
+    propagate<2>(g, dt, p, pft, p_prior);
+}
+
+QUADCAP_AVX2 void propagate_avx2(const double* g, double dt, const double* p, double* pft,
+                                 double* p_prior) {
+    propagate<4>(g, dt, p, pft, p_prior);
+}
+
+const Propagate kPropagate = columns::avx2() ? propagate_avx2 : propagate_baseline;
+
 }  // namespace
 
 void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Control& u_c,
@@ -56,20 +101,12 @@ void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Contro
 
 void FaultEkf::prior(const Augmented& x_in, const Covariance& p_in, const Control& u_c,
                      const Eigen::Matrix4d& q_d, const Control& drift, Augmented& x_prior,
-                     Covariance& p_prior, Covariance* fp) const {
+                     Covariance& p_prior, Covariance* pft) const {
     const State x = x_in.head<8>();
     const Control u = u_c - (x_in.tail<4>() + drift);  // u = u_c - d (paper eq. 13)
     const std::array<double, kJacobianNonzeros> g = jacobian_entries(body_, x, u);
-
-    // F P F^T = M + dt M G^T with M = P + dt G P, and G P = (P G^T)^T as P is symmetric; the
-    // sparse products work on contiguous columns.
-    Covariance pg = Covariance::Zero();
-    for (int n = 0; n < kJacobianNonzeros; ++n) pg.col(kPattern[n][0]) += g[n] * p_in.col(kPattern[n][1]);
-    const Covariance mm = p_in + dt_ * pg.transpose();  // F P
-    if (fp != nullptr) *fp = mm;
-    Covariance mg = Covariance::Zero();
-    for (int n = 0; n < kJacobianNonzeros; ++n) mg.col(kPattern[n][0]) += g[n] * mm.col(kPattern[n][1]);
-    p_prior = mm + dt_ * mg;
+    kPropagate(g.data(), dt_, p_in.data(), pft == nullptr ? nullptr : pft->data(),
+               p_prior.data());
     p_prior.diagonal().head<8>() += q_diag_.head<8>();
     p_prior.bottomRightCorner<4, 4>() += q_d;
 

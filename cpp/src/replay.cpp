@@ -3,6 +3,7 @@
 #include "quadcap/cancel.hpp"
 
 #include <Eigen/Eigenvalues>
+#include <chrono>
 #include <cmath>
 #include <stdexcept>
 
@@ -162,7 +163,10 @@ ReplayResult run_replay(const ReplaySpec& spec, const Eigen::Ref<const Series>& 
     out.x_error_smooth.resize(smoothed_rows, 8);
     if (!spec.smooth) return out;
 
+    const auto start = std::chrono::steady_clock::now();
     const std::vector<SmoothedStep> smoothed_steps = smooth(assessment.filter_model(), records);
+    out.smoothing_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     records = {};  // their memory, before the smoothed series are filled
     // The assessment at the smoothed estimate: a second FaultAssessment for its own k series
     // (the fit's warm start and tie-break follow the smoothed d) and margin evaluator.

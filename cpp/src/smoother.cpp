@@ -1,6 +1,7 @@
 #include "quadcap/smoother.hpp"
 
 #include "quadcap/cancel.hpp"
+#include "columns.hpp"
 
 #include <cmath>
 #include <cstdint>
@@ -13,29 +14,85 @@ namespace quadcap {
 
 namespace {
 
-// M := M P_p^-1 = M L^-T L^-1 for P_p = L L^T (L lower): two triangular solves from the right,
-// each a sweep of column updates, which the column-major 12 x 12 matrices vectorise.
-void solve_from_right(const Covariance& l, Covariance& m) {
-    for (int j = 0; j < 12; ++j) {  // W L^T = M, from the first column
-        for (int k = 0; k < j; ++k) m.col(j) -= l(j, k) * m.col(k);
-        m.col(j) /= l(j, j);
+using columns::kN;
+
+// One step back (smoother.hpp), from the prior of step i+1 (x_p, P_p), P_i|i F^T and record i's
+// X_i|i, P_i|i; x and p (column-major) hold X_i+1|N and P_i+1|N on entry, X_i|N and P_i|N on
+// return:
+//   L, the lower Cholesky factor of P_p, column by column, each column scaled by one
+//     reciprocal of its diagonal (a division costs several multiplications);
+//   C = P_i|i F^T P_p^-1 = P_i|i F^T L^-T L^-1: two sweeps of column updates, from the
+//     first column and from the last;
+//   X_i|N = X_i|i + C (X_i+1|N - x_p), t = C (P_i+1|N - P_p), and P_i|N = P_i|i + t C^T,
+//     column j being sum_k C(j, k) t.col(k), symmetric: the lower triangle is mirrored
+//     (dropping the products' own rounding asymmetry).
+template <int W>
+__attribute__((always_inline)) inline void backward_step(const double* p_prior, const double* pft,
+                                                       const double* x_filtered,
+                                                       const double* p_filtered,
+                                                       const double* x_prior, double* x,
+                                                       double* p) {
+    using V = columns::Columns<W>;
+    typename V::Column l[kN], c[kN], t[kN];
+    double inverse[kN];
+#pragma GCC unroll 12
+    for (int j = 0; j < kN; ++j) {
+        l[j] = V::load(p_prior + j * kN);
+    #pragma GCC unroll 12
+        for (int k = 0; k < j; ++k) V::add(l[j], -V::at(l[k], j), l[k]);
+        inverse[j] = 1.0 / std::sqrt(V::at(l[j], j));
+        V::scale(l[j], inverse[j]);
     }
-    for (int j = 11; j >= 0; --j) {  // C L = W, from the last
-        for (int k = j + 1; k < 12; ++k) m.col(j) -= l(k, j) * m.col(k);
-        m.col(j) /= l(j, j);
+#pragma GCC unroll 12
+    for (int j = 0; j < kN; ++j) {  // W L^T = P F^T, from the first column
+        c[j] = V::load(pft + j * kN);
+    #pragma GCC unroll 12
+        for (int k = 0; k < j; ++k) V::add(c[j], -V::at(l[k], j), c[k]);
+        V::scale(c[j], inverse[j]);
     }
+#pragma GCC unroll 12
+    for (int j = kN - 1; j >= 0; --j) {  // C L = W, from the last
+    #pragma GCC unroll 12
+        for (int k = j + 1; k < kN; ++k) V::add(c[j], -V::at(l[j], k), c[k]);
+        V::scale(c[j], inverse[j]);
+    }
+    typename V::Column smoothed = V::load(x_filtered);
+#pragma GCC unroll 12
+    for (int k = 0; k < kN; ++k) V::add(smoothed, x[k] - x_prior[k], c[k]);
+    V::store(smoothed, x);
+#pragma GCC unroll 12
+    for (int j = 0; j < kN; ++j) {
+        t[j] = typename V::Column{};
+    #pragma GCC unroll 12
+        for (int k = 0; k < kN; ++k) V::add(t[j], p[j * kN + k] - p_prior[j * kN + k], c[k]);
+    }
+#pragma GCC unroll 12
+    for (int j = 0; j < kN; ++j) {
+        typename V::Column pj = V::load(p_filtered + j * kN);
+    #pragma GCC unroll 12
+        for (int k = 0; k < kN; ++k) V::add(pj, V::at(c[k], j), t[k]);
+        V::store(pj, p + j * kN);
+    }
+#pragma GCC unroll 12
+    for (int j = 1; j < kN; ++j)
+        for (int i = 0; i < j; ++i) p[j * kN + i] = p[i * kN + j];
 }
 
-// The lower Cholesky factor L of a symmetric positive definite P (P = L L^T), column by column
-// over whole columns: the entries above the diagonal are left as they fall, and only the lower
-// triangle of P and of L is read.
-void cholesky(const Covariance& a, Covariance& l) {
-    for (int j = 0; j < 12; ++j) {
-        l.col(j) = a.col(j);
-        for (int k = 0; k < j; ++k) l.col(j) -= l(j, k) * l.col(k);
-        l.col(j) /= std::sqrt(l(j, j));
-    }
+using BackwardStep = void (*)(const double*, const double*, const double*, const double*,
+                              const double*, double*, double*);
+
+void baseline_step(const double* p_prior, const double* pft, const double* x_filtered,
+                   const double* p_filtered, const double* x_prior, double* x, double* p) {
+    backward_step<2>(p_prior, pft, x_filtered, p_filtered, x_prior, x, p);
 }
+
+QUADCAP_AVX2 void avx2_step(const double* p_prior, const double* pft, const double* x_filtered,
+                            const double* p_filtered, const double* x_prior, double* x,
+                            double* p) {
+    backward_step<4>(p_prior, pft, x_filtered, p_filtered, x_prior, x, p);
+}
+
+const BackwardStep kBackwardStep = columns::avx2() ? avx2_step : baseline_step;
 
 }  // namespace
 
@@ -58,26 +115,14 @@ std::vector<SmoothedStep> smooth(const FaultEkf& model, const std::vector<Filter
     if (n == 0) return out;
     Augmented x = records.back().estimate, x_prior;  // X_i+1|N
     Covariance p = records.back().covariance;        // P_i+1|N
-    Covariance p_prior, fp, gain, t, factor;
+    Covariance p_prior, pft;
     out.back() = {x, p.bottomRightCorner<4, 4>()};
     for (std::ptrdiff_t i = n - 2; i >= 0; --i) {
         if (((n - 2 - i) & 1023) == 1023) cancel::check();
         const FilterRecord& r = records[static_cast<std::size_t>(i)];
-        // C = P_i|i F^T P_p^-1 = (F P_i|i)^T P_p^-1; F P_i|i comes with the prior.
-        model.prior(r.estimate, r.covariance, r.command, r.fault_walk, r.drift, x_prior, p_prior, &fp);
-        cholesky(p_prior, factor);
-        gain = fp.transpose();
-        solve_from_right(factor, gain);
-        x = r.estimate + gain * (x - x_prior);
-        // P_i|N = P_i|i + C (P_i+1|N - P_p) C^T: t = C (P_i+1|N - P_p), then t C^T added column
-        // by column, (t C^T).col(j) = sum_k C(j, k) t.col(k); symmetric, so the lower triangle
-        // is mirrored (dropping the products' own rounding asymmetry). The lazy product works
-        // coefficient-wise: at 12 x 12, the general product's packing of its operands costs more.
-        t.noalias() = gain.lazyProduct(p - p_prior);
-        p = r.covariance;
-        for (int j = 0; j < 12; ++j)
-            for (int k = 0; k < 12; ++k) p.col(j) += gain(j, k) * t.col(k);
-        p = p.selfadjointView<Eigen::Lower>();
+        model.prior(r.estimate, r.covariance, r.command, r.fault_walk, r.drift, x_prior, p_prior, &pft);
+        kBackwardStep(p_prior.data(), pft.data(), r.estimate.data(), r.covariance.data(),
+                      x_prior.data(), x.data(), p.data());
         out[static_cast<std::size_t>(i)] = {x, p.bottomRightCorner<4, 4>()};
     }
     return out;

@@ -759,6 +759,11 @@ class ReplayResult:
     def rho_fit_smooth(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         ...
     @property
+    def smoothing_seconds(self) -> float:
+        """
+        Wall time of the backward pass alone, s (0 without smoothing)
+        """
+    @property
     def x_error(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         ...
     @property

@@ -47,13 +47,13 @@ public:
 
     // The prior of an estimate (x, P) over one step with u_c held, as predict() forms it; the
     // outputs may alias the inputs. For a smoother that revisits the filter's steps: q_d the
-    // step's fault walk, drift the step's known change of d (predict), and fp, if given,
-    // receives F P (F the transition Jacobian), which the prior's covariance is built from.
+    // step's fault walk, drift the step's known change of d (predict), and pft, if given,
+    // receives P F^T (F the transition Jacobian), which the prior's covariance is built from.
     void prior(const Augmented& x, const Covariance& p, const Control& u_c, Augmented& x_prior,
                Covariance& p_prior) const;
     void prior(const Augmented& x, const Covariance& p, const Control& u_c,
                const Eigen::Matrix4d& q_d, const Control& drift, Augmented& x_prior,
-               Covariance& p_prior, Covariance* fp = nullptr) const;
+               Covariance& p_prior, Covariance* pft = nullptr) const;
     // diag(R_d): the per-step covariance of the tuning's random walk of d.
     Eigen::Matrix4d fault_walk() const { return q_diag_.tail<4>().asDiagonal(); }
 

@@ -42,6 +42,9 @@ struct ReplayResult {
     Series x_error_smooth;
     // The EKF's estimate stopped being finite at this tick (the rows end there); NaN otherwise.
     double failure_time = std::numeric_limits<double>::quiet_NaN();
+    // Wall time of the backward pass alone (s; 0 without smoothing): what the benchmarks set
+    // against its NumPy port.
+    double smoothing_seconds = 0.0;
 };
 
 // measured: N x 8 states (phi, theta, psi unwrapped, h, p, q, r, v_h) at t_i = i dt; thrust:

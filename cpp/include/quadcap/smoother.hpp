@@ -1,8 +1,9 @@
 // Fixed-interval Rauch-Tung-Striebel smoothing of the fault EKF (docs/method.md §5.1) over a
 // recorded run: a backward pass over the filter's own linearisations. The forward pass keeps
 // one FilterRecord per step (the posterior and the command held over the next step, about
-// 1.4 kB); the backward pass recomputes each step's prior, and F P with it, from them with the
-// same FaultEkf, so nothing but the record is stored.
+// 1.4 kB); the backward pass recomputes each step's prior, and P F^T with it, from them with
+// the same FaultEkf, so nothing but the record is stored. Its 12 x 12 algebra, as the
+// filter's prior, runs in AVX2 where the CPU has it (src/columns.hpp).
 #pragma once
 
 #include "quadcap/ekf.hpp"
