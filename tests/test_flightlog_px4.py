@@ -502,6 +502,13 @@ def test_rflymad_log_replays_with_px4_quadx(path):
         run = replay.replay(path, config)
     except ConfigError as exc:
         assert "PWM" not in str(exc)
+        # a 10 m flight read as on the ground throughout: the message says why, the thrust
+        # the config's curve gives as a share of its weight
+        x, af = flight.x, config.airframe
+        share = np.median(np.cos(x[:, 0]) * np.cos(x[:, 1]) * flight.f.sum(axis=1))
+        share /= af.mass * af.gravity
+        assert share < 0.5 and f"thrust is {100 * share:.0f} % of the weight" in str(exc)
+        assert f"height spans {np.ptp(x[:, 3]):.1f} m" in str(exc)
     else:
         assert np.all(np.isfinite(run.arrays[fmt.P]))
 

@@ -203,6 +203,7 @@ def assess(p: Plan, flight: FlightLog, causal: bool = False) -> ReplayRun:
         raise ConfigError(
             f"{flight.identity['file']}: no stretch of the flight window is inside the hover "
             f"model ({', '.join(sorted({s.reason for s in stretches}))} throughout)"
+            + _thrust_hint(flight, af.mass, af.gravity, stretches)
         )
     arrays = {
         replay_format.MEASURED_X: flight.x,
@@ -358,6 +359,27 @@ def summarise(
     }
 
 
+CLIMB_SEEN = 2.0  # m: a logged height range beyond this is a flight, whatever the force says
+
+
+def _thrust_hint(
+    flight: FlightLog, mass: float, gravity: float, stretches: list[diagnosis.Stretch]
+) -> str:
+    """When a log that climbed reads as on the ground throughout, the ground test's force
+    balance is what failed: the commanded thrust as a share of the weight (the config's thrust
+    curve and mass against the log), for the error message; else ""."""
+    h = flight.x[:, 3]
+    if any(s.reason != diagnosis.GROUND for s in stretches) or np.ptp(h) <= CLIMB_SEEN:
+        return ""
+    lift = np.cos(flight.x[:, 0]) * np.cos(flight.x[:, 1]) * flight.f.sum(axis=1)
+    share = float(np.median(lift)) / (mass * gravity)
+    return (
+        f", though its height spans {np.ptp(h):.1f} m: the commanded thrust is "
+        f"{100 * share:.0f} % of the weight at the median; check the thrust curve (log.thrust) "
+        "and airframe.mass against this vehicle"
+    )
+
+
 def _reference_used(flight: FlightLog, valid: np.ndarray) -> str:
     """Which x_ref P was taken against (docs/method.md §9.4)."""
     states = np.isfinite(flight.reference[valid]).any(axis=0)
@@ -418,7 +440,8 @@ def format_summary(summary: dict[str, Any]) -> str:
         lines.extend(f"    {line}" for line in shortfall_lines(short))
     lines.append(f"  rho_hat (exact) min     {'n/a' if rho is None else f'{rho:.4f}'}")
     lines.append(
-        f"  hover infeasible        {total:.2f} s in {len(infeasible)} intervals"
+        f"  hover infeasible        {total:.2f} s in {len(infeasible)} "
+        + ("interval" if len(infeasible) == 1 else "intervals")
         + (f" (first at {infeasible[0][0]:.2f} s)" if infeasible else "")
     )
     return "\n".join(lines)
