@@ -294,7 +294,9 @@ def fault_events(
     event ends "recovered" inside the data, "control lost" or "landed" where the hover model
     stops holding while it is active, "log ended" at the end of the data. `detected` and
     `end_detected` are the times the evidence crossed `evidence`: when a detector running on
-    board with this k would have raised the onset and the end (None: not in the data).
+    board with this k would have raised the onset and the end (None: not in the data). Of a
+    smoothed k, which has seen the whole log, they are not an on-board reaction time: the
+    causal estimate's are.
 
     `centred`: k is a smoothed estimate, which sees a step from both sides and so spreads it
     over a kernel centred on the step, where a causal one starts to respond at the step. The
