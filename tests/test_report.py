@@ -19,6 +19,7 @@ import pytest
 import yaml
 from quadcap.config import parse_config
 from quadcap.formats import simulation as sim
+from quadcap.replay import HEIGHT_SHOWN
 from quadcap.scenario import simulate
 from quadcap.schema import packaged_config, read_yaml
 from synthetic_log import LogPlan, write_log
@@ -97,6 +98,20 @@ def _header_rows(page: str) -> dict[str, str]:
     """The page header's rows (text)."""
     pairs = re.findall(r"<dt>(.*?)</dt><dd>(.*?)</dd>", page, re.S)
     return {html.unescape(k): html.unescape(v) for k, v in pairs}
+
+
+def _events(page: str) -> list[dict[str, str]]:
+    """The events table's rows (text) by column header."""
+    table = re.search(r"<h2>Fault events</h2><table[^>]*>(.*?)</table>", page, re.S)
+    assert table is not None, "no events table"
+    head = [html.unescape(h) for h in re.findall(r"<th(?: [^>]*)?>(.*?)</th>", table[1])]
+    return [dict(zip(head, row, strict=True)) for row in _cells(table[1])]
+
+
+def _cli_lines(output: str) -> dict[str, str]:
+    """The CLI summary's header lines ("  label   value"): value by label."""
+    pairs = (re.match(r"^  (\S.*?)\s{2,}(\S.*)$", line) for line in output.splitlines())
+    return {m[1]: m[2] for m in pairs if m}
 
 
 def _titles(page: str) -> list[str]:
@@ -208,13 +223,24 @@ def test_replay_page_times_say_their_clock(runs, tmp_path, start_us):
             return ["", ""] if start else [""]
         return [f"{t - start:.2f}", f"{t:.2f}"] if start else [f"{t:.2f}"]
 
+    def bottom(e: dict) -> str:
+        low = e["lowest"]
+        return (
+            f"to {low['h']:.1f} m at {at(low['time'])}, sinking at up to {e['sink_rate']:.1f} m/s"
+            if e["height_lost"] >= HEIGHT_SHOWN
+            else ""
+        )
+
     expected = [
         [
             str(e["rotor"]),
             *times(e["onset"]),
+            *times(e["detected"]),
             *times(e["end"]),
             f"{e['health']:.2f} [{e['health_low']:.2f}, {e['health_high']:.2f}]",
             e["ended"],
+            f"{e['height_lost']:.1f}",
+            bottom(e),
         ]
         for e in s["events"]
     ]
@@ -222,7 +248,7 @@ def test_replay_page_times_say_their_clock(runs, tmp_path, start_us):
     assert cells == expected and len(cells) == 1
     # the onsets in log clock are the events CSV's
     assert [(r["rotor"], f"{float(r['onset_s']):.2f}") for r in _events_csv(path)] == [
-        (row[0], row[-5 if start else -4]) for row in cells
+        (row[0], row[2 if start else 1]) for row in cells
     ]
     assert ("<th>onset, log clock (s)</th>" in page) == bool(start)
     header = _header_rows(page)
@@ -275,6 +301,120 @@ def test_health_band_is_the_events_interval(runs):
     page = runs["step"].with_suffix(".html").read_text()
     assert any(f"±{EVENT_Z:g}σ band as in the events' intervals" in t for t in _titles(page))
     assert f"Health band: k̂ ± {EVENT_Z:g}σ (log.events.z)" in html.unescape(page)
+
+
+def test_replay_page_says_the_measurement_noise_from_the_log(runs, tmp_path):
+    """A config without estimator.R: the replay takes R from the log, and the page's header
+    says so in the CLI summary's words (and the rho_hat line too); with R given, no such
+    row."""
+    data = read_yaml(packaged_config("px4-quadx"))
+    del data["estimator"]["R"]
+    config = tmp_path / "noise.yaml"
+    config.write_text(yaml.safe_dump(data))
+    ulg = next((runs["step"].parent / "step").glob("*.ulg"))
+    out = tmp_path / "noise.h5"
+    result = _cli(["replay", ulg, "--config", config, "-o", out, "--report"])
+    assert result.exit_code == 0, result.output
+    s, printed = _summary(out), _cli_lines(result.output)
+    assert s["measurement_noise"]["source"] == "log"
+    header = _header_rows(out.with_suffix(".html").read_text())
+    assert header["measurement noise (sd)"] == printed["measurement noise (sd)"]
+    sd = ", ".join(f"{v:.2g}" for v in np.sqrt(s["measurement_noise"]["R"]))
+    assert header["measurement noise (sd)"] == f"from the log: {sd}"
+    assert header["rho_hat (exact) min"] == printed["rho_hat (exact) min"]
+    assert header["rho_hat (exact) min"] == f"{s['rho_hat_exact_min']:.4f}"
+    assert _summary(runs["step"])["measurement_noise"]["source"] == "config"
+    assert "measurement noise (sd)" not in _header_rows(
+        runs["step"].with_suffix(".html").read_text()
+    )
+
+
+def test_replay_page_of_an_older_file_leaves_the_new_cells_blank(runs, tmp_path):
+    """A results file from before height_lost, detected and measurement_noise: blank cells
+    and no noise row, not an error."""
+    path = tmp_path / "old.h5"
+    shutil.copy(runs["step"], path)
+    with h5py.File(path, "a") as f:
+        s = json.loads(f.attrs["summary"])
+        for e in s["events"]:
+            for key in ("height_lost", "lowest", "sink_rate", "detected"):
+                del e[key]
+        del s["measurement_noise"]
+        f.attrs["summary"] = json.dumps(s)
+    result = _cli(["report", path])
+    assert result.exit_code == 0, result.output
+    page = path.with_suffix(".html").read_text()
+    rows = _events(page)
+    assert [r["rotor"] for r in rows] == [str(e["rotor"]) for e in s["events"]] == ["2"]
+    assert all(r["height lost (m)"] == r["detected (s)"] == "" for r in rows)
+    header = _header_rows(page)
+    assert "measurement noise (sd)" not in header
+    assert header["rho_hat (exact) min"] == f"{s['rho_hat_exact_min']:.4f}"
+
+
+@pytest.mark.skipif(not SHARED_LOG.is_dir() or not RFLYMAD_LOG.exists(), reason="no shared data")
+@pytest.mark.parametrize("log, config", [(SHARED_LOG, "px4-quadx"), (RFLYMAD_LOG, "rflymad-hil")])
+def test_real_log_page_has_the_cli_summary_height_lost_and_detected(tmp_path, log, config):
+    """The events table's height lost, where it bottomed out and detected, and the header's
+    rho_hat line, against the summary and the CLI's own lines (the shared log: two events
+    lose 48.1 m; RflyMAD's page is on the log's-start clock)."""
+    out = tmp_path / "real.h5"
+    result = _cli(["replay", log, "--config", config, "-o", out, "--report"])
+    assert result.exit_code == 0, result.output
+    page = out.with_suffix(".html").read_text()
+    s, printed = _summary(out), _cli_lines(result.output)
+    header = _header_rows(page)
+    assert header["rho_hat (exact) min"] == printed["rho_hat (exact) min"]
+    assert header["rho_hat (exact) min"] == f"{s['rho_hat_exact_min']:.4f}"
+    assert s["measurement_noise"]["source"] == "config"
+    assert "measurement noise (sd)" not in header and "measurement noise (sd)" not in printed
+    with h5py.File(out) as f:  # the shared log (a CSV folder) has no start timestamp
+        start_us = f.attrs.get("log_start_timestamp_us")
+    start = float(start_us) / 1e6 if isinstance(start_us, np.integer) else 0.0
+    assert (start > 0) == (config == "rflymad-hil")
+    # the CLI's "height lost" lines, each after its event's line
+    lost_lines = [
+        line.strip() for line in result.output.splitlines() if line.startswith("    height lost")
+    ]
+
+    def check(rows: list[dict[str, str]], start: float) -> list[str]:
+        """The events' cells against the summary; the CLI's height lines they make."""
+        assert len(rows) == len(s["events"]) > 0
+        bottom = next(k for k in rows[0] if k.startswith("bottomed out"))
+        shown = []
+        for row, e in zip(rows, s["events"], strict=True):
+            assert row["rotor"] == str(e["rotor"])
+            assert row["height lost (m)"] == f"{e['height_lost']:.1f}"
+            assert row["detected (s)"] == f"{e['detected'] - start:.2f}"
+            if start:
+                assert row["detected, log clock (s)"] == f"{e['detected']:.2f}"
+            if e["height_lost"] < HEIGHT_SHOWN:
+                assert row[bottom] == ""
+                continue
+            low = e["lowest"]
+            assert row[bottom] == (
+                f"to {low['h']:.1f} m at {low['time'] - start:.2f} s"
+                + (f" (log clock {low['time']:.2f} s)" if start else "")
+                + f", sinking at up to {e['sink_rate']:.1f} m/s"
+            )
+            shown.append(f"height lost {row['height lost (m)']} m, {row[bottom]}")
+        return shown
+
+    shown = check(_events(page), start)
+    if config == "px4-quadx":  # on the log clock: the CLI's words exactly
+        assert shown == lost_lines and len(shown) == 2 and "height lost 48.1 m" in shown[0]
+        # on a log's-start clock, the log clock beside where it bottomed out
+        with h5py.File(out, "a") as f:
+            f.attrs["log_start_timestamp_us"] = 3_210_000
+        assert _cli(["report", out, "--force"]).exit_code == 0
+        assert len(check(_events(out.with_suffix(".html").read_text()), 3.21)) == 2
+    else:
+        assert shown == lost_lines == []
+    # what detected means, for the smoothed estimate: not an on-board reaction time
+    assert s["estimate"] == "smoothed"
+    note = "has seen the whole log, so this is not an on-board reaction time"
+    assert note in html.unescape(page)
+    assert re.search(r"<th title='[^']*whole log[^']*'>detected \(s\)</th>", page)
 
 
 def test_simulation_epsilon_and_fit_pages(runs, tmp_path):

@@ -13,8 +13,12 @@ Choices:
   summary and its JSON, the events CSV, `quadcap plot`) is on the log clock (s since boot),
   so the header names the page's clock once, and every time in the header and the events
   table gives the log clock beside it ("19.13 s (log clock 58.04 s)"), as the hover read-out
-  does; angles in degrees. The health bands are the events' intervals' (k_hat +- z sigma, z
-  the event rule's, sigma with the log's healthy scatter: diagnosis.fault_events).
+  does; angles in degrees. The header and the events table say what the CLI summary says:
+  rho_hat's least, R where it came from the log, each event's detected time (the smoothed
+  one is no on-board reaction time: the page says why) and the height it lost, with where
+  that bottomed out from replay.HEIGHT_SHOWN on. The health bands are the events' intervals'
+  (k_hat +- z sigma, z the event rule's, sigma with the log's healthy scatter:
+  diagnosis.fault_events).
   Set-points, flight modes and arming come from the results file where the log had them
   (`setpoint/x`, `status/`); a panel the log cannot fill says so in a note. Saturation is
   PX4's own (`multirotor_motor_limits`: valid, and a motor at its upper or lower limit) where
@@ -48,7 +52,7 @@ from quadcap.formats import fit as fit_format
 from quadcap.formats import hdf5
 from quadcap.formats import replay as replay_format
 from quadcap.formats import simulation as sim
-from quadcap.replay import intervals, shortfall_lines
+from quadcap.replay import HEIGHT_SHOWN, intervals, shortfall_lines
 from quadcap.schema import ConfigError, reads
 
 KINDS = (sim.KIND, replay_format.KIND, epsilon_format.KIND, fit_format.KIND)
@@ -229,8 +233,11 @@ def _document(title: str, body: str, plots: Any = None) -> str:
     )
 
 
-def _table(header: Sequence[str], rows: Sequence[Sequence[Any]], css: str = "") -> str:
-    """An HTML table; a cell is text, or (text, sort value), or ("<a ...>", value, True)."""
+def _table(
+    header: Sequence[str | tuple[str, str]], rows: Sequence[Sequence[Any]], css: str = ""
+) -> str:
+    """An HTML table; a header is text, or (text, tooltip); a cell is text, or (text, sort
+    value), or ("<a ...>", value, True)."""
 
     def cell(c: Any) -> str:
         if isinstance(c, tuple):
@@ -238,7 +245,12 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[Any]], css: str = "") 
             return f"<td data-v='{html.escape(str(c[1]))}'>{text}</td>"
         return f"<td>{html.escape(str(c))}</td>"
 
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    def head_cell(h: str | tuple[str, str]) -> str:
+        if isinstance(h, tuple):
+            return f"<th title='{html.escape(h[1])}'>{html.escape(h[0])}</th>"
+        return f"<th>{html.escape(h)}</th>"
+
+    head = "".join(head_cell(h) for h in header)
     body = "".join("<tr>" + "".join(cell(c) for c in r) + "</tr>" for r in rows)
     return f"<table class='{css}'><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
@@ -499,7 +511,7 @@ def _replay_header(r: sim.Results, path: Path, clock: _Clock) -> list[tuple[str,
             if hover
             else f"{scale['scale']:.3f} ({source})"
         )
-    lost = s.get("control_lost")
+    lost, rho = s.get("control_lost"), s.get("rho_hat_exact_min")  # the reader requires both
     rows = [
         ("log", str(name)),
         ("file", str(log.get("file", ""))),
@@ -515,6 +527,12 @@ def _replay_header(r: sim.Results, path: Path, clock: _Clock) -> list[tuple[str,
         ("estimate shown", _shown_text(s)),
         ("thrust scale", scale_text),
         ("P against", str(s.get("reference", ""))),
+    ]
+    noise = s.get("measurement_noise") or {}
+    if noise.get("source") == "log":  # as replay.format_summary prints it
+        sd = ", ".join(f"{v:.2g}" for v in np.sqrt(noise["R"]))
+        rows.append(("measurement noise (sd)", f"from the log: {sd}"))
+    rows += [
         ("control lost", f"at {clock.at(lost['time'])}, {lost['reason']}" if lost else "no"),
     ]
     if "touchdown" in s:  # files before it have none
@@ -523,6 +541,7 @@ def _replay_header(r: sim.Results, path: Path, clock: _Clock) -> list[tuple[str,
         rows.append(("touch-down", landing))
     rows += [
         ("capability P min", _capability_text(s, clock)),
+        ("rho_hat (exact) min", "n/a" if rho is None else f"{rho:.4f}"),
         ("hover infeasible", _infeasible_text(s, clock)),
         ("created", f"{attrs.get('created', '')}, quadcap {attrs.get('quadcap_version', '')}"),
     ]
@@ -556,9 +575,37 @@ def _shown_text(summary: dict[str, Any]) -> str:
     return f"{shown} (solid; {other} dashed)"
 
 
+def _detected_note(summary: dict[str, Any]) -> str:
+    """What an event's `detected` time is, for the estimate the events come from."""
+    if summary.get("estimate") == "smoothed":
+        return (
+            "detected: when the smoothed estimate's evidence crossed the event rule's threshold. "
+            "The smoothed estimate has seen the whole log, so this is not an on-board reaction "
+            "time (a causal replay's detected time is)."
+        )
+    return (
+        "detected: when the causal estimate's evidence crossed the event rule's threshold, "
+        "as a detector running on board with this estimate would have raised the event."
+    )
+
+
+def _bottom_text(event: dict[str, Any], clock: _Clock) -> str:
+    """Where a height loss of at least replay.HEIGHT_SHOWN bottomed out, as the CLI summary
+    says it; blank below that, or in files before height_lost."""
+    if event.get("height_lost", 0.0) < HEIGHT_SHOWN:
+        return ""
+    low = event["lowest"]
+    return (
+        f"to {low['h']:.1f} m at {clock.at(low['time'])}, sinking at up to "
+        f"{event['sink_rate']:.1f} m/s"
+    )
+
+
 def _events_table(summary: dict[str, Any], clock: _Clock) -> str:
     """The events, times on the page's clock; where that is not the log clock, the log clock's
-    (the events CSV's onset_s and end_s) in columns of their own."""
+    (the events CSV's onset_s and end_s) in columns of their own. The height lost while each
+    was active, and where it bottomed out where that is at least replay.HEIGHT_SHOWN (blank
+    in files before height_lost)."""
     events = summary.get("events", [])
     if not events:
         return "<p>No fault events.</p>"
@@ -566,31 +613,40 @@ def _events_table(summary: dict[str, Any], clock: _Clock) -> str:
     rows = []
     for e in events:
         times = []
-        for t in (e["onset"], e.get("end")):
+        for t in (e["onset"], e.get("detected"), e.get("end")):
             if t is None:
                 times.append([("", ""), ("", "")])
             else:
                 times.append([(f"{t - clock.offset:.2f}", t), (f"{t:.2f}", t)])
-        onset, end = times
+        onset, detected, end = times
+        lost = e.get("height_lost")
         rows.append(
             (
                 e["rotor"],
                 *(onset if both else onset[:1]),
+                *(detected if both else detected[:1]),
                 *(end if both else end[:1]),
                 f"{e['health']:.2f} [{e['health_low']:.2f}, {e['health_high']:.2f}]",
                 e.get("ended", ""),
+                ("" if lost is None else f"{lost:.1f}", "" if lost is None else lost),
+                _bottom_text(e, clock),
             )
         )
-    if both:
-        times_header: tuple[str, ...] = (
-            "onset (s)",
-            "onset, log clock (s)",
-            "end (s)",
-            "end, log clock (s)",
-        )
-    else:
-        times_header = ("onset (s)", "end (s)")
-    return _table(("rotor", *times_header, "health [interval]", "ended"), rows, "sortable")
+    note = _detected_note(summary)
+    names: list[tuple[str, str | None]] = [("onset", None), ("detected", note), ("end", None)]
+    times_header: list[str | tuple[str, str]] = []
+    for name, tip in names:
+        columns = [f"{name} (s)", f"{name}, log clock (s)"] if both else [f"{name} (s)"]
+        times_header += [c if tip is None else (c, tip) for c in columns]
+    header = (
+        "rotor",
+        *times_header,
+        "health [interval]",
+        "ended",
+        "height lost (m)",
+        f"bottomed out (loss of {HEIGHT_SHOWN:g} m or more)",
+    )
+    return _table(header, rows, "sortable") + f"<p class='note'>{html.escape(note)}</p>"
 
 
 def _event_z(r: sim.Results) -> tuple[float, str]:
