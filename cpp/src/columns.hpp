@@ -43,9 +43,10 @@ struct Columns {
 
 // Whether the AVX2 builds run: the CPU has x86-64-v3, and the environment variable
 // QUADCAP_CPU is not "baseline" (which runs the baseline builds anywhere, as the tests do to
-// check them on an AVX2 machine). False off x86-64 or without GCC.
+// check them on an AVX2 machine). False off x86-64, and without GCC 12 or later (the first
+// to know x86-64-v3 as a target and a CPU test).
 inline bool avx2() {
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 12
     const char* choice = std::getenv("QUADCAP_CPU");
     if (choice != nullptr && std::string_view(choice) == "baseline") return false;
     __builtin_cpu_init();
@@ -59,7 +60,7 @@ inline bool avx2() {
 
 // Marks the AVX2 build of a kernel: `QUADCAP_AVX2 void f_avx2(...) { f<4>(...); }` beside a
 // plain `void f_baseline(...) { f<2>(...); }`, and columns::avx2() chooses between them.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 12
 #define QUADCAP_AVX2 __attribute__((target("arch=x86-64-v3")))
 #else
 #define QUADCAP_AVX2
