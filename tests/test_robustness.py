@@ -1532,3 +1532,34 @@ def test_plot_refuses_a_damaged_results_file(damage, results_files, tmp_path):
         one_line(proc, 2, f"{damage}.h5")
         assert "damaged" in proc.stderr
         assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+
+
+OUT_OF_MEMORY_CASES = """
+import errno
+from quadcap.__main__ import _out_of_memory  # in a process of its own: it takes the signals
+cases = [
+    ImportError("FT2Font: PyType_Ready failed: MemoryError: <EMPTY MESSAGE>"),
+    ImportError("libfoo.so: failed to map segment from shared object"),
+    ImportError("No module named 'matplotlib'"),
+    OSError(errno.ENOMEM, "Cannot allocate memory"),
+    OSError(errno.ENOSPC, "No space left on device"),
+]
+for exc in cases:
+    try:
+        raise RuntimeError("while importing") from exc
+    except RuntimeError as wrapped:
+        print(int(_out_of_memory(exc)), int(_out_of_memory(wrapped)))
+"""
+
+
+def test_an_import_that_ran_out_of_memory_is_the_one_line():
+    """How the entry point tells a library that could not load for want of memory from any
+    other import failure, directly and as the cause of another error. CI under a 310 MB
+    limit: matplotlib's ft2font module ran out in its initialisation, which CPython reports as
+    an ImportError naming MemoryError only in its text, and the plot command ended in a
+    traceback (test_every_command_under_a_tight_memory_limit_is_one_line[plot-310MB])."""
+    proc = subprocess.run(
+        [sys.executable, "-c", OUT_OF_MEMORY_CASES], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split("\n")[:-1] == ["1 1", "1 1", "0 0", "1 1", "0 0"]

@@ -92,16 +92,26 @@ def run() -> None:
         interrupt.leave()
 
 
+# What an ImportError says when a compiled library could not load for want of memory: the
+# loader could not map it (NumPy wraps the loader's message), or its module's initialisation
+# ran out and CPython kept only the text (matplotlib's "FT2Font: PyType_Ready failed:
+# MemoryError: <EMPTY MESSAGE>").
+_IMPORT_OUT_OF_MEMORY = ("failed to map segment", "MemoryError")
+
+
 def _out_of_memory(exc: BaseException) -> bool:
     """A MemoryError of an import (the command line's own, or a command's lazy one the command
-    line did not take: a compiled library the loader could not map under a memory limit is an
-    ImportError, NumPy's wraps the loader's message; the import system's own listing of a
-    package folder an OSError ENOMEM)."""
+    line did not take: a compiled library that could not load under a memory limit is an
+    ImportError, _IMPORT_OUT_OF_MEMORY; the import system's own listing of a package folder an
+    OSError ENOMEM)."""
     seen: BaseException | None = exc
     while seen is not None:
         if (
             isinstance(seen, MemoryError)
-            or (isinstance(seen, ImportError) and "failed to map segment" in str(seen))
+            or (
+                isinstance(seen, ImportError)
+                and any(text in str(seen) for text in _IMPORT_OUT_OF_MEMORY)
+            )
             or (isinstance(seen, OSError) and seen.errno == errno.ENOMEM)
         ):
             return True
