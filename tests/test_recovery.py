@@ -166,20 +166,18 @@ def test_estimate_is_exact_where_the_structure_is_known():
 
 def _guard_against_builds(preset: str, steps: int, repeats: int) -> tuple[float, float, float]:
     """(estimated / built rows, estimated / built seconds, built seconds): estimate and build
-    interleaved up to `repeats` times on 2 threads (once a build took 1 s, that is enough), the
-    medians of their seconds compared."""
+    interleaved `repeats` times on 2 threads, the median of each pair's ratio of seconds (a
+    pair shares the machine's load of its moment: on a loaded CI machine one build took 1.23 s
+    against 0.72 s idle while its estimate's sample ran unslowed, a ratio of 0.49)."""
     system = recovery_system(quadcap.airframe_preset(preset))
-    guesses, builds, rows = [], [], 0
+    ratios, builds, rows = [], [], 0
     for _ in range(repeats):
         est = recovery.estimate_enumeration(system, 0.8, steps, threads=2)
-        guesses.append(est.seconds)
         start = time.perf_counter()
         rows = _core.FacetTable.recovery(*system, 0.8, steps, threads=2, max_rows=2**62).size
         builds.append(time.perf_counter() - start)
-        if builds[-1] >= 1.0:
-            break
-    built = float(np.median(builds))
-    return est.rows / rows, float(np.median(guesses)) / built, built
+        ratios.append(est.seconds / builds[-1])
+    return est.rows / rows, float(np.median(ratios)), float(np.median(builds))
 
 
 # Builds shorter than this are not held to the time ratio: a preemption on a loaded machine

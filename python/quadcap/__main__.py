@@ -45,14 +45,16 @@ def _address_space_left() -> float:
         return float("inf")
 
 
-class _RoomForBlas:
-    """Refuses the first import of NumPy or SciPy (a MemoryError: the one 'out of memory' line)
-    when the address-space limit leaves less than they take: OpenBLAS's initialisation, run as
-    the library loads, takes a 32 MB buffer and, without room for it, retries for minutes
-    holding the GIL or prints its own message and exits (each library maps about 80 MB,
-    buffer included)."""
+class _RoomToLoad:
+    """Refuses the first import of a library that does not survive running out of memory as
+    it loads (a MemoryError: the one 'out of memory' line) when the address-space limit leaves
+    less than it takes. NumPy and SciPy: OpenBLAS's initialisation takes a 32 MB buffer and,
+    without room for it, retries for minutes holding the GIL or prints its own message and
+    exits (each library maps about 80 MB, buffer included). Matplotlib: its compiled modules
+    (FreeType, Agg) died by SIGSEGV when their initialisation ran short (pyplot and Agg map
+    about 41 MB)."""
 
-    need = {"numpy": 100 << 20, "scipy": 100 << 20}
+    need = {"numpy": 100 << 20, "scipy": 100 << 20, "matplotlib": 48 << 20}
 
     def find_spec(self, name: str, path: object = None, target: object = None) -> None:
         need = self.need.pop(name, None)
@@ -65,7 +67,7 @@ class _RoomForBlas:
                 )
 
 
-sys.meta_path.insert(0, _RoomForBlas())  # type: ignore[arg-type]
+sys.meta_path.insert(0, _RoomToLoad())  # type: ignore[arg-type]
 
 from quadcap import interrupt  # noqa: E402
 
