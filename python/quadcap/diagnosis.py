@@ -47,6 +47,12 @@ def _moving_mean(values: np.ndarray, width: int) -> np.ndarray:
     return (pad[hi] - pad[lo]) / (hi - lo).reshape(-1, *([1] * (values.ndim - 1)))
 
 
+def lift(x: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """The vertical component of the commanded rotor thrust, N, per row: cos phi cos theta
+    times the sum of the thrusts f (N x m) at the states x."""
+    return np.cos(x[:, 0]) * np.cos(x[:, 1]) * f.sum(axis=1)
+
+
 def vertical_force(
     time: np.ndarray, x: np.ndarray, f: np.ndarray, mass: float, gravity: float, window: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -59,8 +65,7 @@ def vertical_force(
     half = 0.5 * width * dt
     v = x[:, 7]
     a = (np.interp(time + half, time, v) - np.interp(time - half, time, v)) / (2 * half)
-    lift = np.cos(x[:, 0]) * np.cos(x[:, 1]) * f.sum(axis=1)
-    excess = (mass * (a + gravity) - _moving_mean(lift, width)) / (mass * gravity)
+    excess = (mass * (a + gravity) - _moving_mean(lift(x, f), width)) / (mass * gravity)
     return a, excess
 
 
@@ -153,19 +158,19 @@ def hover_thrust_scale(
         return {"scale": 1.0, "source": "off"}
     a, _ = vertical_force(time, x, f, mass, gravity, rule.window)
     tilt = np.radians(10.0)
-    lift = np.cos(x[:, 0]) * np.cos(x[:, 1]) * f.sum(axis=1)
+    up = lift(x, f)
     hover = (
         valid
         & (np.abs(x[:, 7]) < 0.5)
         & (np.abs(x[:, 0]) < tilt)
         & (np.abs(x[:, 1]) < tilt)
-        & (lift > 0.5 * mass * gravity)
+        & (up > 0.5 * mass * gravity)
     )
     rows = np.flatnonzero(hover)
     if rows.size == 0:
         return {"scale": 1.0, "source": "no hover in the log"}
     rows = rows[time[rows] < time[rows[0]] + rule.calibration]
-    scale = float(np.median(mass * (a[rows] + gravity) / lift[rows]))
+    scale = float(np.median(mass * (a[rows] + gravity) / up[rows]))
     return {
         "scale": scale,
         "source": "first hover",

@@ -371,8 +371,7 @@ def _thrust_hint(
     h = flight.x[:, 3]
     if any(s.reason != diagnosis.GROUND for s in stretches) or np.ptp(h) <= CLIMB_SEEN:
         return ""
-    lift = np.cos(flight.x[:, 0]) * np.cos(flight.x[:, 1]) * flight.f.sum(axis=1)
-    share = float(np.median(lift)) / (mass * gravity)
+    share = float(np.median(diagnosis.lift(flight.x, flight.f))) / (mass * gravity)
     return (
         f", though its height spans {np.ptp(h):.1f} m: the commanded thrust is "
         f"{100 * share:.0f} % of the weight at the median; check the thrust curve (log.thrust) "
