@@ -2,7 +2,6 @@
 
 #include "columns.hpp"
 
-#include <algorithm>
 #include <array>
 
 namespace quadcap {
@@ -64,9 +63,9 @@ __attribute__((always_inline)) inline void propagate(const double* g, double dt,
 #pragma GCC unroll 25
     for (int k = 0; k < kJacobianNonzeros; ++k)  // M^T = P + dt P G^T
         V::add(m[kPattern[k][0]], dt * g[k], col[kPattern[k][1]]);
-    double mt[n * n];
+    double own[n * n];
+    double* mt = pft != nullptr ? pft : own;
     for (int j = 0; j < n; ++j) V::store(m[j], mt + j * n);
-    if (pft != nullptr) std::copy(mt, mt + n * n, pft);
     double mm[n * n];
     for (int j = 0; j < n; ++j)
         for (int i = 0; i < n; ++i) mm[j * n + i] = mt[i * n + j];
