@@ -15,9 +15,6 @@ The NumPy port runs only the first steps (the machine is shared).
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -25,7 +22,7 @@ import numpy as np
 from long_log import arguments, long_log  # first: puts tests/ on the path
 from quadcap import _core, flightlog, replay, specs
 from reference_loop import Reference
-from reference_replay import replay_reference, rts, write_result
+from reference_replay import baseline_replay, replay_reference, rts, write_result
 from timing import best_of, recorded
 
 
@@ -46,7 +43,9 @@ def main() -> None:
             backward.append(_core.run_replay(spec, flight.x, flight.f).smoothing_seconds)
 
         smoothed = best_of(smoothed_run, args.repeats)
-        baseline = baseline_backward(flight, p, args.repeats, Path(tmp))
+        baseline = baseline_replay(
+            p.config.text, flight.x, flight.f, flight.dt, Path(tmp), args.repeats
+        )["smoothing_seconds"]
 
         def end_to_end(smooth: bool) -> None:
             """Read, align, assess and write one log, as `quadcap replay` does, with or
@@ -109,28 +108,6 @@ def main() -> None:
         f"smoothed passes, events, write): {e2e_tree:.3f} s (target <= 1 s), "
         f"{e2e_tree / e2e_causal:.2f}x the causal-only pass"
     )
-
-
-def baseline_backward(flight, p, repeats: int, tmp: Path) -> float:
-    """The backward pass's least seconds over `repeats` runs with the core's baseline kernels
-    (QUADCAP_CPU=baseline is read when the core loads: a process of its own)."""
-    np.savez(tmp / "flight.npz", x=flight.x, f=flight.f)
-    (tmp / "config.yaml").write_text(p.config.text)
-    script = f"""
-import numpy as np
-from quadcap import _core, replay
-from quadcap.config import parse_config
-from quadcap.scenario import plan
-from quadcap.schema import read_yaml
-p = plan(parse_config(read_yaml({str(tmp / "config.yaml")!r})))
-data = np.load({str(tmp / "flight.npz")!r})
-spec = replay.build_spec(p, {flight.dt!r})
-print(min(_core.run_replay(spec, data["x"], data["f"]).smoothing_seconds for _ in range({repeats})))
-"""
-    env = {**os.environ, "QUADCAP_CPU": "baseline"}
-    out = subprocess.run([sys.executable, "-c", script], env=env, check=True, text=True,
-                         capture_output=True)  # fmt: skip
-    return float(out.stdout.split()[-1])
 
 
 if __name__ == "__main__":

@@ -6,6 +6,9 @@ the standard deviation of k_hat from the covariance of d."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -235,3 +238,38 @@ def cusum_events(
     if active:
         events.append((onset, len(time), True, alarm, None))
     return events
+
+
+BASELINE_FIELDS = ("x_smooth", "k_smooth", "k_std_smooth", "x_hat", "k_hat")
+BASELINE_RUN = """
+import sys
+import numpy as np
+from quadcap import _core, replay
+from quadcap.config import parse_config
+from quadcap.scenario import plan
+from quadcap.schema import read_yaml
+folder, dt, repeats = sys.argv[1], float(sys.argv[2]), int(sys.argv[3])
+spec = replay.build_spec(plan(parse_config(read_yaml(folder + "/config.yaml"))), dt)
+data = np.load(folder + "/flight.npz")
+runs = [_core.run_replay(spec, data["x"], data["f"]) for _ in range(repeats)]
+fields = {name: getattr(runs[-1], name) for name in sys.argv[4].split(",")}
+np.savez(folder + "/baseline.npz", smoothing_seconds=min(r.smoothing_seconds for r in runs),
+         **fields)
+"""
+
+
+def baseline_replay(
+    config_text: str, x: np.ndarray, f: np.ndarray, dt: float, folder: Path, repeats: int = 1
+) -> dict[str, np.ndarray]:
+    """`_core.run_replay` of a log `repeats` times in a process whose core runs its baseline
+    x86-64 kernels (QUADCAP_CPU=baseline, read when the core loads): the last run's
+    BASELINE_FIELDS and the least `smoothing_seconds`, through files in `folder`."""
+    np.savez(folder / "flight.npz", x=x, f=f)
+    (folder / "config.yaml").write_text(config_text)
+    subprocess.run(
+        [sys.executable, "-c", BASELINE_RUN, str(folder), repr(dt), str(repeats),
+         ",".join(BASELINE_FIELDS)],
+        env={**os.environ, "QUADCAP_CPU": "baseline"}, check=True, timeout=600,
+    )  # fmt: skip
+    with np.load(folder / "baseline.npz") as data:
+        return {name: data[name] for name in data.files}

@@ -4,9 +4,6 @@ NumPy port (tests/reference_replay.py), and what smoothing buys on synthetic log
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -19,7 +16,13 @@ from quadcap.formats import replay as fmt
 from quadcap.scenario import plan, simulate
 from quadcap.schema import packaged_config, read_yaml
 from reference_loop import Reference
-from reference_replay import KEYS, replay_reference, write_result
+from reference_replay import (
+    BASELINE_FIELDS,
+    KEYS,
+    baseline_replay,
+    replay_reference,
+    write_result,
+)
 from synthetic_log import BOOT_OFFSET, LogPlan, write_log
 
 CPP_FIELDS = dict(
@@ -385,23 +388,6 @@ def test_baseline_and_avx2_builds_agree(short_quad, tmp_path):
     p = plan(config)
     here = _core.run_replay(replay.build_spec(p, flight.dt), flight.x, flight.f)
     assert here.smoothing_seconds > 0.0
-    np.savez(tmp_path / "flight.npz", x=flight.x, f=flight.f)
-    script = f"""
-import numpy as np
-from quadcap import _core, replay
-from quadcap.config import parse_config
-from quadcap.scenario import plan
-from quadcap.schema import read_yaml
-config = parse_config(read_yaml({str(tmp_path / "config.yaml")!r}))
-data = np.load({str(tmp_path / "flight.npz")!r})
-r = _core.run_replay(replay.build_spec(plan(config), {flight.dt!r}), data["x"], data["f"])
-np.savez({str(tmp_path / "baseline.npz")!r}, x=r.x_smooth, k=r.k_smooth, k_std=r.k_std_smooth,
-         x_hat=r.x_hat, k_hat=r.k_hat)
-"""
-    (tmp_path / "config.yaml").write_text(config.text)
-    env = {**os.environ, "QUADCAP_CPU": "baseline"}
-    subprocess.run([sys.executable, "-c", script], env=env, check=True, timeout=300)
-    baseline = np.load(tmp_path / "baseline.npz")
-    for name, field in (("x", "x_smooth"), ("k", "k_smooth"), ("k_std", "k_std_smooth"),
-                        ("x_hat", "x_hat"), ("k_hat", "k_hat")):  # fmt: skip
-        close(baseline[name], getattr(here, field), 1e-10, name)
+    baseline = baseline_replay(config.text, flight.x, flight.f, flight.dt, tmp_path)
+    for field in BASELINE_FIELDS:
+        close(baseline[field], getattr(here, field), 1e-10, field)
