@@ -69,12 +69,16 @@ COMMAND_FIELDS = {"actuator_motors": "control", "actuator_outputs": "output"}
 # and servo outputs sit at their disarmed, trim or failsafe values (900, 1500, 0 ...).
 DRIVEN_VALUES = 10
 # PWM limit parameters, per bound the first one set wins: per output (PX4 1.12+; -1 there means
-# unset, use the global value), then the older global ones; none set: the config's log.pwm.
+# unset, use the global value), then the older global ones, then ArduCopter's (0 there means
+# the throttle channel's range, RC3); none set: the config's log.pwm.
 PWM_PARAMETERS = (
     ("PWM_MAIN_MIN{n}", "PWM_MAIN_MAX{n}"),
     ("PWM_MAIN_MIN", "PWM_MAIN_MAX"),
     ("PWM_MIN", "PWM_MAX"),
+    ("MOT_PWM_MIN", "MOT_PWM_MAX"),
+    ("RC3_MIN", "RC3_MAX"),
 )
+UNSET_PWM = (-1.0, 0.0)  # PX4's and ArduCopter's "not set here" values of a PWM parameter
 RELATIVE_TIMESTAMP_INVALID = 0x7FFFFFFF  # sensor_combined: no accelerometer sample in this row
 _CSV_NAME = re.compile(
     r"^(?P<log>.+?)_(?P<topic>" + "|".join(TOPICS) + r")_(?P<instance>\d+)\.csv$"
@@ -90,6 +94,8 @@ class RawLog:
     topics: dict[tuple[str, int], dict[str, np.ndarray]]
     parameters: dict[str, float]
     identity: dict[str, Any]
+    # the autopilot's own messages in time order: {time (s of the log clock), source, text}
+    messages: list[dict[str, Any]] = field(default_factory=list)
 
 
 @dataclass
@@ -113,6 +119,7 @@ class FlightLog:
     status: np.ndarray  # N x 2 vehicle_status nav_state, arming_state, held (NaN: not logged)
     saturation: np.ndarray  # N multirotor_motor_limits.saturation_status, held (NaN: not logged)
     thrust_info: dict[str, Any] = field(default_factory=dict)  # limits, fac and their sources
+    messages: list[dict[str, Any]] = field(default_factory=list)  # RawLog.messages
 
 
 # ---------------------------------------------------------------- reading
@@ -167,6 +174,7 @@ def read_ulog(path: Path) -> RawLog:
     identity = {
         "file": str(path),
         "format": "ulog",
+        "autopilot": "px4",
         "sys_name": info.get("sys_name"),
         "ver_sw": info.get("ver_sw"),
         "ver_sw_release": release_name(info.get("ver_sw_release")),
@@ -249,6 +257,7 @@ def read_csv_folder(path: Path) -> RawLog:
     identity = {
         "file": str(path),
         "format": "ulog2csv",
+        "autopilot": "px4",
         "log_name": name,
         "sys_name": None,
         "ver_sw": None,
@@ -260,8 +269,12 @@ def read_csv_folder(path: Path) -> RawLog:
     return RawLog(path, topics, {}, identity)
 
 
+DATAFLASH_SUFFIXES = (".bin", ".log")  # ArduPilot's binary and text DataFlash logs
+
+
 def read_raw(path: str | Path) -> RawLog:
-    """A `.ulg` file or a folder of one log's ulog2csv files."""
+    """A `.ulg` file, a folder of one log's ulog2csv files, or an ArduPilot DataFlash log
+    (`.bin`, `.log`)."""
     path = Path(path)
     if path.is_dir():
         return read_csv_folder(path)
@@ -269,6 +282,11 @@ def read_raw(path: str | Path) -> RawLog:
         raise ConfigError(f"{path}: no such file or folder")
     if not path.is_file():  # a pipe would block the read, a device never end it
         raise ConfigError(f"{path}: not a regular file or folder, expected a .ulg log")
+    if path.suffix.lower() in DATAFLASH_SUFFIXES:
+        # pymavlink loads only for ArduPilot logs (its import costs about 0.2 s)
+        from quadcap import dataflash
+
+        return dataflash.read_dataflash(path)
     return read_ulog(path)
 
 
@@ -544,10 +562,10 @@ def specific_force(log: RawLog, time: np.ndarray) -> np.ndarray:
 
 
 def _pwm_parameter(log: RawLog, names: tuple[str, ...], output: int) -> str | None:
-    """The first of `names` (formatted for 1-based output n) the log sets; -1 is PX4's unset."""
+    """The first of `names` (formatted for 1-based output n) the log sets (UNSET_PWM: not)."""
     for name in names:
         key = name.format(n=output)
-        if key in log.parameters and log.parameters[key] != -1:
+        if key in log.parameters and log.parameters[key] not in UNSET_PWM:
             return key
     return None
 
@@ -788,6 +806,7 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
         status=_held(log, STATUS, ["nav_state", "arming_state"], time),
         saturation=_held(log, MOTOR_LIMITS, ["saturation_status"], time)[:, 0],
         thrust_info=info,
+        messages=log.messages,
     )
 
 

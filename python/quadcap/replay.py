@@ -350,6 +350,7 @@ def summarise(
         if landed is None or landed.contact is None
         else float(time[landed.contact]),
         "events": events,
+        "autopilot_messages": flight.messages,
         "capability_min": float(np.nanmin(p)) if shortfall else None,
         "capability_min_time": shortfall["time"] if shortfall else float(time[0]),
         "capability_shortfall": shortfall,

@@ -68,6 +68,14 @@ def _rotor_speed(p: Mapping[str, Any], s: np.ndarray, f_max: np.ndarray, ratio: 
     return p["c_t"] * np.maximum(p["a"] * s * ratio + p["b"], 0.0) ** 2
 
 
+def _ardupilot(p: Mapping[str, Any], s: np.ndarray, f_max: np.ndarray, ratio: Any) -> np.ndarray:
+    # AP_MotorsMulticopter's curve read backwards: the output s spans spin_min .. spin_max, and
+    # thrust is (1 - expo) a + expo a^2 of the throttle ratio a (times V / V_max, as ArduCopter's
+    # lift_max has it).
+    a = np.clip((s - p["spin_min"]) / (p["spin_max"] - p["spin_min"]), 0.0, 1.0) * ratio
+    return f_max * ((1.0 - p["expo"]) * a + p["expo"] * a**2)
+
+
 THRUST_MODELS: dict[str, ThrustCurve] = {
     c.name: c
     for c in (
@@ -102,6 +110,41 @@ THRUST_MODELS: dict[str, ThrustCurve] = {
             ),
             _rotor_speed,
             former_names={"quadratic": "also a family of the rho_hat(tau) fits"},
+        ),
+        ThrustCurve(
+            "ardupilot",
+            "ArduCopter's f = f_max ((1 - expo) a + expo a^2), a = (s - spin_min) / (spin_max - "
+            "spin_min) clipped to [0, 1]",
+            "a times V / voltage (MOT_BAT_VOLT_MAX)",
+            (
+                Key(
+                    "expo",
+                    "number",
+                    Derived("the log's MOT_THST_EXPO parameter"),
+                    "MOT_THST_EXPO",
+                    "1",
+                ),
+                Key(
+                    "spin_min",
+                    "number",
+                    Derived("the log's MOT_SPIN_MIN parameter"),
+                    "MOT_SPIN_MIN: the throttle at which thrust starts",
+                    "1",
+                ),
+                Key(
+                    "spin_max",
+                    "number",
+                    Derived("the log's MOT_SPIN_MAX parameter"),
+                    "MOT_SPIN_MAX: the throttle of full thrust",
+                    "1",
+                ),
+            ),
+            _ardupilot,
+            log_parameters={
+                "expo": "MOT_THST_EXPO",
+                "spin_min": "MOT_SPIN_MIN",
+                "spin_max": "MOT_SPIN_MAX",
+            },
         ),
     )
 }
