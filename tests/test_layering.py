@@ -33,6 +33,7 @@ LAYERS: list[set[str]] = [
         "flightlog",
         "diagnosis",
         "replay",
+        "vehicle",
     },
     {"plotting", "report"},
     {"cli"},

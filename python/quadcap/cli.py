@@ -519,9 +519,10 @@ def plot(results: str, output: str | None, dpi: int, separate: bool, force: bool
 @click.option(
     "--config",
     "config",
-    required=True,
+    default=None,
     help="Airframe, estimator, assessment and `log` section (a file or a packaged name, "
-    "e.g. px4-quadx).",
+    "e.g. px4-quadx) [default: each log's vehicle identified from the log, as `quadcap "
+    "identify` writes it].",
 )
 @click.option(
     "-o",
@@ -579,7 +580,7 @@ def plot(results: str, output: str | None, dpi: int, separate: bool, force: bool
 @quiet_option
 def replay(
     logs: tuple[str, ...],
-    config: str,
+    config: str | None,
     output: str | None,
     start: float | None,
     end: float | None,
@@ -605,7 +606,7 @@ def replay(
     """
     from quadcap import replay as rp
 
-    cfg = read_config(config)
+    cfg = None if config is None else read_config(config)
     rp.check_window(start, end)  # input before output
     paths = rp.expand_logs(list(logs))
     if output and output.endswith(("/", os.sep)) and not Path(output).is_dir():
@@ -643,11 +644,53 @@ def replay(
                 click.echo(f"wrote {r['output']}")
         for path in (table, *pages):
             click.echo(f"wrote {path}")
+    if cfg is not None:
+        from quadcap import vehicle
+
+        for r in rows:  # a config that disagrees with its log does not pass silently
+            line = vehicle.disagreement(r["summary"]) if r["status"] == "ok" else None
+            if line:
+                click.echo(f"quadcap: warning: {line}", err=True)
     command = click.get_current_context().command
     for r in failed:  # each log's error (a table row's text), in this command's words
         click.echo(f"quadcap: error: {in_options(r['error'], command)}", err=True)
     if failed:
         raise SystemExit(1)
+
+
+@main.command()
+@click.argument("log", metavar="LOG")
+@click.option(
+    "-o",
+    "--output",
+    default=None,
+    help="The vehicle config to write [default: <log name>-vehicle.yaml here].",
+)
+@force_option
+def identify(log: str, output: str | None, force: bool) -> None:
+    """Find the vehicle of a flight log (a .ulg file, a ulog2csv folder or an ArduPilot
+    DataFlash log) and write it as a config that `quadcap replay LOG --config FILE` takes:
+    geometry and thrust curve from the log's parameters, the thrust scale from the first
+    hover, the inertia from the rates' response to the commanded moments, estimator and
+    assessment defaults. The same vehicle a replay without --config uses; edit what you know
+    better."""
+    from quadcap import replay as rp
+    from quadcap import vehicle
+    from quadcap.formats.hdf5 import check_output
+
+    (path,) = rp.expand_logs([log])
+    target = check_output(Path(output or f"{rp.log_name(path)}-vehicle.yaml"), "output", force)
+    claimed(target, "-o/--output")
+    found = vehicle.identify(path)
+    target.write_text(found.yaml_text())
+    for a in found.inertia:
+        click.echo(
+            f"J_{a['axis']}: {a['J']:.4g} kg m^2 ({a['source']}; J/(m lever) {a['ratio']:.4g} m "
+            f"+- {a['std']:.2g}, R^2 {a['r2']:.2f})"
+        )
+    for note in found.geometry.notes:
+        click.echo(f"assumed: {note}")
+    click.echo(f"wrote {target}")
 
 
 # ---------------------------------------------------------------- report and export

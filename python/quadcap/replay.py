@@ -23,7 +23,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from quadcap import _core, cluster, diagnosis, flightlog, interrupt
+from quadcap import _core, cluster, diagnosis, flightlog, interrupt, vehicle
 from quadcap.airframe import STATES
 from quadcap.config import Config, measure_units
 from quadcap.flightlog import FlightLog
@@ -277,19 +277,28 @@ def _measurement_noise(
 
 def replay(
     path: str | Path,
-    config: Config | Plan,
+    config: Config | Plan | None,
     start: float | None = None,
     end: float | None = None,
     causal: bool = False,
 ) -> ReplayRun:
     """Reads, aligns and assesses one log (a `.ulg` file or a ulog2csv folder); start/end
     (s of the log clock) replace the flight window of vehicle_land_detected; `causal`: events
-    and summary from the causal (on-board) estimate instead of the smoothed one."""
+    and summary from the causal (on-board) estimate instead of the smoothed one. Without a
+    config, the vehicle is identified from the log (quadcap.vehicle) and the summary's
+    `vehicle` says what was found and assumed."""
     check_window(start, end)
-    p = config if isinstance(config, Plan) else plan(config)
+    found = vehicle.identify(path) if config is None else None
+    if isinstance(config, Plan):
+        p = config
+    else:
+        p = plan(found.config if found is not None else config)  # type: ignore[arg-type]
     settings = replace(p.config.log, start=start, end=end)
     flight = flightlog.read_flight_log(path, settings, p.config.airframe.f_max)
-    return assess(p, flight, causal)
+    run = assess(p, flight, causal)
+    if found is not None:
+        run.summary["vehicle"] = found.summary()
+    return run
 
 
 def summarise(
@@ -509,7 +518,7 @@ def expand_logs(paths: list[str]) -> list[Path]:
 
 def replay_one(
     path: str | Path,
-    p: Plan,
+    p: Plan | None,
     start: float | None,
     end: float | None,
     output: str | Path,
@@ -547,7 +556,7 @@ def error_row(path: str | Path, exc: BaseException | str) -> dict[str, Any]:
 
 def replay_many(
     logs: list[Path],
-    p: Plan,
+    p: Plan | None,
     outputs: list[Path],
     start: float | None = None,
     end: float | None = None,
@@ -684,7 +693,7 @@ def output_paths(logs: list[Path], output: str | None, force: bool) -> tuple[lis
 
 def replay_logs(
     logs: list[Path],
-    config: Config,
+    config: Config | None,
     outputs: list[Path],
     table: Path,
     start: float | None = None,
@@ -699,7 +708,7 @@ def replay_logs(
     a bad log is a row with its error and does not stop the others. progress(1) per log."""
     cluster.check_local(workers, scheduler)
     check_window(start, end)
-    p = plan(config)
+    p = None if config is None else plan(config)  # None: each log's vehicle from the log
     if len(logs) > 1 or scheduler is not None:
         with together():  # every results file and the events table appear together
             files = [staged(out) for out in outputs]
