@@ -31,6 +31,8 @@ LAYERS: list[set[str]] = [
         "cluster",
         "scenario",
         "flightlog",
+        "dataflash",
+        "mixer",
         "diagnosis",
         "replay",
         "vehicle",

@@ -280,19 +280,20 @@ def _land_topic(ev: list[dict[str, Any]], first_us: float) -> dict[str, np.ndarr
     """vehicle_land_detected from EV: on the ground at the log's start, airborne from
     NOT_LANDED, on the ground again at LAND_COMPLETE or DISARMED (maybe at LAND_COMPLETE_MAYBE,
     cleared by NOT_LANDED)."""
-    t, landed, maybe = [first_us], [1.0], [0.0]
+    rows = [(float(first_us), 1.0, 0.0)]  # (time us, landed, maybe_landed)
     for e in ev:
         kind = int(e["Id"])
         if kind == EV_NOT_LANDED:
-            t.append(e["TimeUS"]), landed.append(0.0), maybe.append(0.0)
+            rows.append((float(e["TimeUS"]), 0.0, 0.0))
         elif kind in (EV_LANDED, EV_DISARMED):
-            t.append(e["TimeUS"]), landed.append(1.0), maybe.append(0.0)
+            rows.append((float(e["TimeUS"]), 1.0, 0.0))
         elif kind == EV_LAND_MAYBE:
-            t.append(e["TimeUS"]), landed.append(landed[-1]), maybe.append(1.0)
+            rows.append((float(e["TimeUS"]), rows[-1][1], 1.0))
+    t, landed, maybe = (np.array(c, dtype=float) for c in zip(*rows, strict=True))
     return {
-        "timestamp": np.array(t, dtype=float),
-        "landed": np.array(landed),
-        "maybe_landed": np.array(maybe),
+        "timestamp": t,
+        "landed": landed,
+        "maybe_landed": maybe,
     }
 
 
@@ -384,9 +385,9 @@ def read_dataflash(path: Path) -> RawLog:
     channels = _motor_channels(parameters)
     if not channels:
         raise ConfigError(f"{path}: no SERVOn_FUNCTION is a motor (33 ..): no motor outputs")
-    missing = [n for n in channels if f"C{n}" not in rcou]
-    if missing:
-        raise ConfigError(f"{path}: RCOU has no channel C{missing[0]} (a motor's output)")
+    absent = [n for n in channels if f"C{n}" not in rcou]
+    if absent:
+        raise ConfigError(f"{path}: RCOU has no channel C{absent[0]} (a motor's output)")
     put(
         "actuator_outputs",
         rcou["timestamp"],
