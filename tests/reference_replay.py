@@ -2,7 +2,8 @@
 reference simulation loop (tests/reference_loop.py): the same EKF, k_hat and rho_hat/P steps,
 driven by measured states and thrust commands instead of a simulated truth; then the
 Rauch-Tung-Striebel smoother over the filter's steps, k_hat and P at the smoothed estimate, and
-the standard deviation of k_hat from the covariance of d."""
+the standard deviation of k_hat from the covariance of d. P's distance is taken in the replay's
+per-state scales (quadcap.specs.capability_scale, as replay.build_spec gives the core)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import numpy as np
 from quadcap import replay
 from quadcap.formats import replay as fmt
 from quadcap.scenario import Plan
-from quadcap.specs import per_step_tuning
+from quadcap.specs import capability_scale, per_step_tuning
 from reference_loop import Reference, jacobian, wrap
 from scipy.linalg import sqrtm
 
@@ -110,12 +111,15 @@ def replay_reference(
     smooth: bool = False,
     walk: np.ndarray | None = None,
     follow_commands: bool = True,
+    scale: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """The causal series by KEYS, the innovations and their variances, the filter's posterior
     covariances `cov`, each step's known change of d `drift`; with `smooth`, the same KEYS with
     the suffix `_smooth`; walk: per-rotor factors on the fault walk (N x m), follow_commands:
-    d moves by B_f diag(1 - k_hat_i) (f_c,i - f_c,i-1) at t_i, as run_replay's."""
+    d moves by B_f diag(1 - k_hat_i) (f_c,i - f_c,i-1) at t_i, as run_replay's; scale: P's
+    per-state scales (None: capability_scale of the plan)."""
     ref = Reference(plan.config.airframe, plan, margin)
+    scale = capability_scale(plan) if scale is None else np.asarray(scale, dtype=float)
     q, r_d = per_step_tuning(plan.config, dt)
     ref.qd = np.concatenate([np.zeros(4), q, r_d])
     n = len(measured)
@@ -130,7 +134,11 @@ def replay_reference(
         ref.x_ref = x_ref
         error = xa[:8] - x_ref  # what P measures against its ball, yaw wrapped
         error[2] = wrap(error[2])
-        return (*ref.assess(xa, k_hat), error)
+        _, rho_fit, rho_exact = ref.assess(xa, k_hat)
+        radius = ref.epsilon * (rho_exact if ref.capability_from == "exact" else rho_fit)
+        distance = np.linalg.norm(error / scale)  # +inf scale: the state is left out
+        cap = max(1.0 - distance / radius, 0.0) if radius > 0 else 0.0
+        return cap, rho_fit, rho_exact, error
 
     xa = np.concatenate([measured[0], np.zeros(4)])
     p = ref.p0.copy()

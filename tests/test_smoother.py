@@ -308,19 +308,20 @@ def test_smoothed_k_on_a_step_fault_log(quad_step):
 # ---------------------------------------------------------------- the reference of P
 
 
-def capability(x_hat, rho, x_ref, epsilon):
+def capability(x_hat, rho, x_ref, epsilon, scale):
     err = x_hat - x_ref
     err[:, 2] = (err[:, 2] + np.pi) % (2 * np.pi) - np.pi
     radius = epsilon * rho
     with np.errstate(divide="ignore", invalid="ignore"):
-        p = np.maximum(1 - np.linalg.norm(err, axis=1) / radius, 0.0)
+        p = np.maximum(1 - np.linalg.norm(err / scale, axis=1) / radius, 0.0)
     return np.where(radius > 0, p, 0.0)
 
 
 def test_reference_of_p(quad_step):
-    """A reference of NaN gives today's P exactly; a given one (hover at a set-point with the
-    heading left free on half the rows) gives the P a NumPy check computes from the same
-    estimates, for the causal and the smoothed series."""
+    """A reference of NaN gives today's P exactly; a given one (hover at a set-point turning at
+    0.3 rad/s, with the heading left free on half the rows) gives the P a NumPy check computes
+    from the same estimates in the replay's per-state scales, for the causal and the smoothed
+    series."""
     config, flight, result, _, _ = quad_step
     p = plan(config)
     spec = replay.build_spec(p, flight.dt)
@@ -332,6 +333,7 @@ def test_reference_of_p(quad_step):
     reference[:, 3] = flight.x[0, 3] + 0.2  # h set-point
     reference[::2, 2] = np.nan  # heading free: psi_hat
     reference[:, 7] = np.nan  # climb rate free: v_h_hat
+    reference[:, 6] = 0.3  # yaw-rate set-point, rad/s (height, heading: scale +inf)
     given = _core.run_replay(spec, flight.x, flight.f, reference)
     from_exact = config.assessment.capability_from == "exact"
     for x_hat, rho, cap in (
@@ -342,7 +344,8 @@ def test_reference_of_p(quad_step):
         x_ref = np.where(np.isnan(reference), 0.0, reference)
         x_ref[::2, 2] = x[::2, 2]
         x_ref[:, 7] = x[:, 7]
-        expected = capability(x, np.asarray(getattr(given, rho)), x_ref, p.epsilon)
+        scale = np.asarray(spec.assessment.state_scale)
+        expected = capability(x, np.asarray(getattr(given, rho)), x_ref, p.epsilon, scale)
         np.testing.assert_allclose(getattr(given, cap), expected, rtol=0, atol=1e-12)
         assert np.max(np.abs(expected - getattr(result, cap))) > 0.01  # the reference counts
     with pytest.raises(ValueError, match=r"reference: expected \d+ x 8"):

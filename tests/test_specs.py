@@ -100,8 +100,8 @@ def test_per_step_tuning_is_one_rule(paper, tuning):
 def test_replay_of_the_simulated_measurements_repeats_the_simulation(hexa_plan):
     """The replay's causal pass, given the simulation's own measurements, commands and reference,
     computes the simulation's estimate, k_hat, rho_hat and P bit for bit: one FaultAssessment
-    built from one AssessmentSettings (with d the paper's random walk, as the simulation has
-    it: follow_commands off)."""
+    built from one AssessmentSettings (with d the paper's random walk and P in the raw-state
+    norm, as the simulation has them: follow_commands off, state_scale ones)."""
     p = hexa_plan
     c = p.config
     run = simulate(p, seed=3)
@@ -112,6 +112,7 @@ def test_replay_of_the_simulated_measurements_repeats_the_simulation(hexa_plan):
     reference[:, 2], reference[:, 3] = c.controller.psi_ref, c.controller.h_ref
     spec = replay_spec(p, c.sim.dt)
     spec.smooth, spec.follow_commands = False, False
+    spec.assessment.state_scale = np.ones(8)
     replayed = _core.run_replay(spec, measured, np.asarray(r.f_c), reference)
     for name in ("x_hat", "d_hat", "k_hat", "capability", "rho_fit", "rho_exact"):
         assert np.array_equal(getattr(replayed, name), getattr(r, name), equal_nan=True), name

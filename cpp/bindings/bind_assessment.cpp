@@ -38,6 +38,7 @@ void bind_assessment(py::module_& m) {
         .def_readwrite("fit", &AssessmentSettings::fit)
         .def_readwrite("epsilon", &AssessmentSettings::epsilon)
         .def_readwrite("capability_from_exact", &AssessmentSettings::capability_from_exact)
+        .def_readwrite("state_scale", &AssessmentSettings::state_scale)
         .def_property(
             "margin",
             [](const AssessmentSettings& s) {

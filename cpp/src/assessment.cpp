@@ -165,6 +165,8 @@ void RhoFit::validate(int rotors) const {
 
 void AssessmentSettings::validate(int rotors) const {
     if (!(epsilon > 0.0)) throw std::invalid_argument("epsilon: must be > 0");
+    if (!(state_scale.array() > 0.0).all())
+        throw std::invalid_argument("state_scale: must be > 0 (+inf leaves a state out)");
     fit.validate(rotors);
     if (capability_from_exact && !margin)
         throw std::invalid_argument("margin: P from the exact margin needs a facet table");
@@ -178,7 +180,8 @@ FaultAssessment::FaultAssessment(const Actuation& actuation, const AssessmentSet
       fit_(settings.fit),
       margin_(settings.margin ? std::make_unique<CertifiedMargin>(settings.margin) : nullptr),
       epsilon_(settings.epsilon),
-      from_exact_(settings.capability_from_exact) {}
+      from_exact_(settings.capability_from_exact),
+      inverse_scale_(settings.state_scale.cwiseInverse()) {}
 
 void FaultAssessment::reset(const State& x0) {
     ekf_.reset(x0);
@@ -220,7 +223,9 @@ void FaultAssessment::assess_capability(const State& x_ref, const State& x_hat) 
     state_error_(2) = wrap_angle(state_error_(2));
     const double rho = from_exact_ ? rho_exact_ : rho_fit_;
     const double radius = epsilon_ * rho;
-    capability_ = radius > 0.0 ? std::max(1.0 - state_error_.norm() / radius, 0.0) : 0.0;
+    // Eqs. 18, 26 in the scaled norm; with s = 1 (a simulation) the product is e itself.
+    const double distance = state_error_.cwiseProduct(inverse_scale_).norm();
+    capability_ = radius > 0.0 ? std::max(1.0 - distance / radius, 0.0) : 0.0;
 }
 
 }  // namespace quadcap

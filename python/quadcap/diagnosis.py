@@ -500,7 +500,12 @@ def height_lost(events: list[dict[str, Any]], time: np.ndarray, x: np.ndarray) -
 
 
 def capability_shortfall(
-    time: np.ndarray, p: np.ndarray, radius: np.ndarray, error: np.ndarray, valid: np.ndarray
+    time: np.ndarray,
+    p: np.ndarray,
+    radius: np.ndarray,
+    error: np.ndarray,
+    valid: np.ndarray,
+    scale: np.ndarray | None = None,
 ) -> dict[str, Any] | None:
     """Where P (`p`, with the ball's radius epsilon rho_hat and the state error x_hat - x_ref
     of each row) is least on the `valid` rows and why, and how long it is 0 there by cause
@@ -508,19 +513,21 @@ def capability_shortfall(
     the state (outside a ball that is there). P clips at 0, so among the rows of the least P
     the one farthest from a ball is taken: no margin first, the least radius among those,
     then the largest distance over radius. Rows count for the clock's step each. None: no
-    row is assessed."""
+    row is assessed. scale: P's per-state scales (§9.4; None: ones), the distance and its
+    largest term are those of error ./ scale, the term's error in its state's unit."""
     rows = np.flatnonzero(valid & np.isfinite(p))
     if not len(rows):
         return None
     dt = float(np.median(np.diff(time))) if len(time) > 1 else 0.0
-    distance = np.linalg.norm(error[rows], axis=1)
+    scaled = error if scale is None else error / scale
+    distance = np.linalg.norm(scaled[rows], axis=1)
     has_ball = radius[rows] > 0.0
     depth = np.where(has_ball, distance / np.where(has_ball, radius[rows], 1.0), np.inf)
     least = p[rows] == p[rows].min()
     order = np.lexsort((radius[rows], -depth, ~least))  # the last key sorts first
     at = int(rows[order[0]])
     zero = p[rows] <= 0.0
-    largest = int(np.argmax(np.abs(error[at])))
+    largest = int(np.argmax(np.abs(scaled[at])))
     return {
         "time": float(time[at]),
         "cause": None if p[at] > 0.0 else "state" if has_ball[order[0]] else "margin",

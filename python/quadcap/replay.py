@@ -31,7 +31,7 @@ from quadcap.formats import replay as replay_format
 from quadcap.formats.hdf5 import check_name, check_output, staged, together
 from quadcap.scenario import assessment_attrs, plan
 from quadcap.schema import ConfigError, check_number, reads
-from quadcap.specs import Plan, actuation, assessment_settings, per_step_tuning
+from quadcap.specs import Plan, actuation, assessment_settings, capability_scale, per_step_tuning
 
 # ---------------------------------------------------------------- summaries
 
@@ -50,7 +50,7 @@ def build_spec(p: Plan, dt: float) -> Any:
     spec = _core.ReplaySpec()
     spec.actuation = actuation(p.config.airframe)
     spec.dt = dt
-    spec.assessment = assessment_settings(p, dt)
+    spec.assessment = assessment_settings(p, dt, capability_scale(p))  # §9.4's norm
     return spec
 
 
@@ -321,8 +321,9 @@ def summarise(
     if run.plan.config.assessment.capability_from != "exact":
         radius_key = replay_format.SMOOTHED_RHO_FIT if smoothed else replay_format.RHO_FIT
     error_key = replay_format.SMOOTHED_X_ERROR if smoothed else replay_format.X_ERROR
+    scale = capability_scale(run.plan)  # P's per-state scales (docs/method.md §9.4)
     shortfall = diagnosis.capability_shortfall(
-        time, p, run.plan.epsilon * a[radius_key], a[error_key], valid
+        time, p, run.plan.epsilon * a[radius_key], a[error_key], valid, scale
     )
     events = diagnosis.fault_events(time, k, k_std, valid, stretches, rule, smoothed)
     diagnosis.height_lost(events, time, a[replay_format.MEASURED_X])

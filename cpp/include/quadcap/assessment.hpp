@@ -90,6 +90,11 @@ struct AssessmentSettings {
     RhoFit fit;                    // the fitted surrogate rho_hat
     double epsilon = 1.0;          // the controller coefficient, > 0
     bool capability_from_exact = true;  // P from the exact margin (else from the surrogate)
+    // P's distance is ||e ./ state_scale|| (docs/method.md §5.4, §9.4): each state's unit per
+    // unit of rho (rad, m, rad/s, m/s). Ones: the paper's raw-state norm, a simulation's; a
+    // replay's from the healthy recovery region's reach along each state
+    // (quadcap.specs.capability_scale). +inf leaves a state out of P.
+    State state_scale = State::Ones();
     // The exact margin rho(k) (docs/method.md §4.4), evaluated by a CertifiedMargin per series;
     // may be null: rho_hat_exact (and a simulation's rho_true) are then NaN.
     std::shared_ptr<const FacetTable> margin;
@@ -126,7 +131,8 @@ public:
     // table).
     void assess_margin();
     // The fitted rho_hat at k_hat, the state error e = x_hat - x_ref (yaw wrapped) and
-    // P = max(1 - ||e|| / (epsilon rho_hat), 0); 0 when rho_hat <= 0.
+    // P = max(1 - ||e ./ s|| / (epsilon rho_hat), 0), s the settings' state_scale; 0 when
+    // rho_hat <= 0.
     void assess_capability(const State& x_ref);
     // The same at a given state estimate (a smoothed one) instead of the filter's.
     void assess_capability(const State& x_ref, const State& x_hat);
@@ -138,7 +144,8 @@ public:
     double rho_fit() const { return rho_fit_; }
     double rho_exact() const { return rho_exact_; }
     double capability() const { return capability_; }
-    // e of the last assess_capability: what P measured against the ball epsilon rho_hat.
+    // e of the last assess_capability, in state units: e ./ s is what P measured against the
+    // ball epsilon rho_hat.
     const State& state_error() const { return state_error_; }
     // The exact-margin evaluator (its call and refill counts), or null without a table.
     const CertifiedMargin* margin() const { return margin_.get(); }
@@ -151,6 +158,7 @@ private:
     std::unique_ptr<CertifiedMargin> margin_;
     double epsilon_ = 1.0;
     bool from_exact_ = true;
+    State inverse_scale_ = State::Ones();  // 1 ./ state_scale (0 for a state left out)
     double rho_fit_ = 0.0;
     double rho_exact_ = std::numeric_limits<double>::quiet_NaN();
     double capability_ = 0.0;
