@@ -526,7 +526,9 @@ def test_cli_many_logs_one_bad(quad_step, quad_healthy, tmp_path):
     result = _cli(args)
     assert result.exit_code == 1
     assert "broken.ulg: not a readable ULog file" in result.output
-    assert sorted(p.name for p in folder.iterdir()) == ["events.csv", "healthy.h5", "synthetic.h5"]
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "events.csv", "healthy.h5", "rotor-health.csv", "synthetic.h5"
+    ]  # fmt: skip
     rows = list(csv.DictReader((folder / "events.csv").open()))
     assert [(Path(r["log"]).name, r["status"], r["rotor"]) for r in rows] == [
         ("synthetic.ulg", "ok", "2"),

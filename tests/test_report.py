@@ -492,6 +492,7 @@ def test_replay_report_of_several_logs_lists_the_failed_one(runs, tmp_path):
     assert sorted(p.name for p in folder.iterdir()) == [
         "events.csv",
         "report.html",
+        "rotor-health.csv",
         "step.h5",
         "step.html",
     ]

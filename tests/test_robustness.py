@@ -1050,7 +1050,7 @@ def test_a_file_size_limit_in_replay(workers, flight_log, tmp_path):
     assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
     errors = proc.stderr.splitlines()
     assert len(errors) == 3 and all("File too large" in e for e in errors), errors
-    assert sorted(p.name for p in out.iterdir()) == ["events.csv"]  # the table of errors
+    assert sorted(p.name for p in out.iterdir()) == ["events.csv", "rotor-health.csv"]  # errors
 
 
 @pytest.mark.parametrize("log", ["synthetic-ulg", "px4-export"])
@@ -1421,7 +1421,9 @@ def test_a_log_start_beyond_any_date_is_no_date(tmp_path):
     proc = quadcap(["replay", "l.ulg", "--config", "rflymad-hil", "-o", "r.h5", "--quiet"],
                    tmp_path)  # fmt: skip
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["l.ulg", "r-events.csv", "r.h5"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "l.ulg", "r-events.csv", "r-rotor-health.csv", "r.h5"
+    ]  # fmt: skip
 
 
 @pytest.mark.parametrize("workers", ["1", "2"])
@@ -1440,7 +1442,12 @@ def test_one_bad_log_is_its_row_and_the_others_are_written(workers, flight_log, 
     proc = quadcap(args, tmp_path)
     assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert len(proc.stderr.splitlines()) == 2, proc.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["a.h5", "c.h5", "events.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "a.h5",
+        "c.h5",
+        "events.csv",
+        "rotor-health.csv",
+    ]
     table = (out / "events.csv").read_text()
     assert "b.ulg" in table and "jump" in table
 

@@ -564,6 +564,14 @@ def plot(results: str, output: str | None, dpi: int, separate: bool, force: bool
     "said at each moment) instead of the smoothed one (the whole log).",
 )
 @click.option(
+    "--reference",
+    metavar="HEALTHY_LOG",
+    default=None,
+    help="A healthy flight of the same vehicle: each rotor's whole-flight health is reported "
+    "relative to its own, which removes the CG's place and the trim the two flights share "
+    "[default: absolute, with the interval widened for a CG off the middle].",
+)
+@click.option(
     "--report",
     "with_report",
     is_flag=True,
@@ -587,6 +595,7 @@ def replay(
     workers: int | None,
     scheduler: str | None,
     causal: bool,
+    reference: str | None,
     with_report: bool,
     force: bool,
     as_json: bool,
@@ -600,15 +609,19 @@ def replay(
     first hover, runs the simulation's fault EKF and its smoother, rotor health k_hat, rho_hat
     and P on them in C++, and reports the fault events (rotor, onset, end, how it ended, health
     with its interval), when control was lost, the capability minimum and why P fell (the
-    state outside the ball, or no margin), and when hover was infeasible. Writes one HDF5
-    file per log and a CSV table of all events; a log that cannot be assessed is reported
-    in the table and does not stop the others (exit code 1).
+    state outside the ball, or no margin), when hover was infeasible, and each rotor's health
+    over the steady flight with its interval (a whole-flight loss where it lies below 1).
+    Writes one HDF5 file per log, a CSV table of all events and one of rotor health; a log
+    that cannot be assessed is reported in the table and does not stop the others (exit
+    code 1).
     """
     from quadcap import replay as rp
 
     cfg = None if config is None else read_config(config)
     rp.check_window(start, end)  # input before output
     paths = rp.expand_logs(list(logs))
+    if reference is not None:
+        rp.expand_logs([reference])
     if output and output.endswith(("/", os.sep)) and not Path(output).is_dir():
         raise ConfigError(f"-o/--output: folder {output} does not exist")  # else a file named so
     outputs, table = rp.output_paths(paths, output, force)
@@ -625,7 +638,7 @@ def replay(
         progress("logs", len(paths), quiet or as_json or len(paths) == 1) as update,
     ):
         rows = rp.replay_logs(
-            paths, cfg, outputs, table, start, end, workers, scheduler, update, causal
+            paths, cfg, outputs, table, start, end, workers, scheduler, update, causal, reference
         )
     failed = [r for r in rows if r["status"] != "ok"]
     pages: list[Path] = []
@@ -642,7 +655,7 @@ def replay(
             if r["status"] == "ok":
                 click.echo(rp.format_summary(r["summary"]))
                 click.echo(f"wrote {r['output']}")
-        for path in (table, *pages):
+        for path in (table, rp.health_table(table), *pages):
             click.echo(f"wrote {path}")
     if cfg is not None:
         from quadcap import vehicle

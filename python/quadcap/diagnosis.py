@@ -20,6 +20,7 @@ from scipy.optimize import linprog
 
 from quadcap.airframe import STATE_UNITS, STATES
 from quadcap.config import EventRule
+from quadcap.schema import ConfigError
 
 GROUND, NEAR_GROUND = "on the ground", "near the ground"
 ATTITUDE, FREE_FALL = "attitude", "free fall"
@@ -538,3 +539,209 @@ def capability_shortfall(
         "zero_s": {"state": dt * int((zero & has_ball).sum()),
                    "margin": dt * int((zero & ~has_ball).sum())},
     }  # fmt: skip
+
+
+# ---------------------------------------------------------------- whole-flight rotor health
+
+WHOLE_FLIGHT = "whole-flight loss"  # the kind of event a persistent loss raises
+CG_OFFSET = 0.05  # of the rotors' mean distance from the centre: a CG a vehicle may fly with
+CG_SHIFT = 0.02  # of that distance: how far the CG may move between flights of one vehicle
+HEALTH_BLOCK = 2.0  # s of steady flight per block of the whole-flight health
+HEALTH_BLOCKS_AT_LEAST = 3  # blocks without which there is no interval
+STEADY_TILT = 10.0  # deg, the most roll or pitch of a steady row
+STEADY_CLIMB = 1.0  # m/s, the most |v_h| of a steady row
+STEADY_THRUST = 0.95  # of f_max, the most any rotor is commanded on a steady row
+
+
+def _upper_median(values: np.ndarray) -> np.ndarray:
+    """The ceil(m/2)-th largest of each row (m columns): what a loss on fewer than half the
+    rotors does not move (as in common_thrust_scale)."""
+    m = values.shape[-1]
+    return np.sort(values, axis=-1)[..., m - (m + 1) // 2]
+
+
+def cg_allowance(bf: np.ndarray, offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) per rotor: how far below and above 1 a healthy rotor's whole-flight health
+    (rotor_health) reads when the centre of gravity sits `offset` of the rotors' mean distance
+    from the centre in the worst direction, since the model puts the CG at the centre
+    (docs/method.md §9.10). A CG at delta needs the moments W delta (the arm the weight W acts
+    on), which the model reads as a loss of e = B_f^+ [0, W r sin a, W r cos a, 0] / f_h
+    (f_h = B_f^+ [W, 0, 0, 0] the hover thrusts, r = offset times the mean rotor distance, a
+    the direction): apparent health 1 - e, normalised by its upper median as rotor_health
+    normalises, over 360 directions. W cancels. Quad X: 2 r / l for a CG on a rotor's arm,
+    (1 - b) / (1 + b) - 1, b = sqrt(2) r / l, between two rotors."""
+    pinv = np.linalg.pinv(bf)
+    hover = pinv[:, 0]
+    r = offset * float(np.mean(np.hypot(bf[1], bf[2])))
+    a = np.linspace(0.0, 2.0 * np.pi, 360, endpoint=False)
+    moments = r * np.vstack([np.sin(a), np.cos(a)])  # per unit weight
+    apparent = 1.0 - (pinv[:, 1:3] @ moments) / hover[:, None]  # m x directions
+    normalised = apparent / _upper_median(apparent.T)[None, :]
+    return np.maximum(1.0 - normalised.min(axis=1), 0.0), np.maximum(
+        normalised.max(axis=1) - 1.0, 0.0
+    )
+
+
+def steady_rows(
+    time: np.ndarray,
+    x: np.ndarray,
+    f: np.ndarray,
+    valid: np.ndarray,
+    events: list[dict[str, Any]],
+    rule: EventRule,
+    f_max: np.ndarray,
+    guard: float,
+) -> np.ndarray:
+    """The rows a whole-flight health is taken over: assessable, roll and pitch within
+    STEADY_TILT deg, |v_h| within STEADY_CLIMB m/s, every rotor commanded between the health
+    fit's guard and STEADY_THRUST of its f_max (a saturated or idle rotor says nothing of its
+    health), and more than rule.evidence s from every fault event of any rotor (a fault moves
+    the other rotors' commands too), except an event that lasts to the end of its assessable
+    stretch from within rule.evidence s of that stretch's start: that is the flight's
+    persistent state, which the whole-flight health is about."""
+    tilt = np.radians(STEADY_TILT)
+    steady = (
+        valid
+        & (np.abs(x[:, 0]) < tilt)
+        & (np.abs(x[:, 1]) < tilt)
+        & (np.abs(x[:, 7]) < STEADY_CLIMB)
+        & np.all(f > guard * f_max, axis=1)
+        & np.all(f < STEADY_THRUST * f_max, axis=1)
+    )
+    starts = [time[a] for a, _ in runs(valid)]
+    for e in events:
+        if e.get("kind") == WHOLE_FLIGHT:
+            continue
+        persistent = e["ended"] != "recovered" and any(
+            0.0 <= e["onset"] - t <= rule.evidence for t in starts
+        )
+        if persistent:
+            continue
+        end = time[-1] if e["end"] is None else e["end"]
+        steady &= ~((time >= e["onset"] - rule.evidence) & (time <= end + rule.evidence))
+    return steady
+
+
+def rotor_health(
+    time: np.ndarray,
+    d: np.ndarray,
+    f: np.ndarray,
+    bf: np.ndarray,
+    steady: np.ndarray,
+    z: float,
+    offset: float = CG_OFFSET,
+) -> list[dict[str, Any]]:
+    """Each rotor's health over the flight's steady rows (docs/method.md §9.10): per row the
+    unclipped health the fault vector d implies under the commands f, u = 1 - (B_f^+ d)_i /
+    f_i (for four rotors the health fit's k before its clip at 1; more: the least-norm split),
+    its median per block of HEALTH_BLOCK s of steady rows, each block normalised by its upper
+    median over the rotors (a thrust curve or climb inflow moves every rotor alike, a damaged
+    prop one), and the mean of the blocks. sigma is the blocks' standard deviation over the
+    square root of their number; the interval is the health -+ z sigma widened by what a CG
+    `offset` of the rotors' mean distance can make a healthy rotor read (cg_allowance): the
+    true health may lie a low allowance above the estimate and a high allowance below it.
+    low/high None: fewer than HEALTH_BLOCKS_AT_LEAST blocks."""
+    m = f.shape[1]
+    dt = float(np.median(np.diff(time))) if len(time) > 1 else 0.0
+    rows = np.flatnonzero(steady & np.all(np.isfinite(d), axis=1) & np.all(f > 0.0, axis=1))
+    allow_low, allow_high = cg_allowance(bf, offset)
+    blocks = np.empty((0, m))
+    if rows.size:
+        u = 1.0 - (np.linalg.pinv(bf) @ d[rows].T).T / f[rows]
+        # consecutive blocks of about HEALTH_BLOCK s of steady rows (their own time: the gaps
+        # between steady stretches do not count)
+        count = max(1, int(round(dt * rows.size / HEALTH_BLOCK)))
+        parts = np.array_split(np.arange(rows.size), count)
+        blocks = np.array([np.median(u[part], axis=0) for part in parts])
+        blocks = blocks / _upper_median(blocks)[:, None]
+    n = len(blocks)
+    health = blocks.mean(axis=0) if n else np.full(m, np.nan)
+    sigma = blocks.std(axis=0, ddof=1) / np.sqrt(n) if n >= HEALTH_BLOCKS_AT_LEAST else None
+    out = []
+    for i in range(m):
+        entry: dict[str, Any] = {
+            "rotor": i + 1,
+            "health": float(health[i]) if n else None,
+            "low": None,
+            "high": None,
+            "sigma": None if sigma is None else float(sigma[i]),
+            "allowance": [float(allow_low[i]), float(allow_high[i])],
+            "cg_offset": offset,
+            "blocks": n,
+            "steady_s": dt * int(rows.size),
+        }
+        if sigma is not None:
+            entry["low"] = float(health[i] - z * sigma[i] - allow_high[i])
+            entry["high"] = float(health[i] + z * sigma[i] + allow_low[i])
+        out.append(entry)
+    return out
+
+
+def relative_health(
+    health: list[dict[str, Any]],
+    reference: list[dict[str, Any]],
+    bf: np.ndarray,
+    z: float,
+    shift: float = CG_SHIFT,
+) -> list[dict[str, Any]]:
+    """rotor_health relative to a healthy flight of the same vehicle (its rotor_health): the
+    ratio of the healths, which removes what the two flights share (the CG's place on the
+    frame, trim), sigma the two in quadrature, and the interval widened only by what the CG
+    moving by `shift` of the rotors' mean distance between the flights can do
+    (cg_allowance)."""
+    if len(reference) != len(health):
+        raise ConfigError(
+            f"reference: {len(reference)} rotors, the log has {len(health)}: not the same vehicle"
+        )
+    allow_low, allow_high = cg_allowance(bf, shift)
+    out = []
+    for i, (h, r) in enumerate(zip(health, reference, strict=True)):
+        entry: dict[str, Any] = {
+            **h,
+            "absolute": {k: h[k] for k in ("health", "low", "high")},
+            "reference": {k: r[k] for k in ("health", "sigma", "blocks")},
+            "cg_offset": shift,
+            "allowance": [float(allow_low[i]), float(allow_high[i])],
+            "health": None,
+            "sigma": None,
+            "low": None,
+            "high": None,
+        }
+        if h["health"] is not None and r["health"]:
+            ratio = float(h["health"] / r["health"])
+            entry["health"] = ratio
+            if h["sigma"] is not None and r["sigma"] is not None:
+                sigma = ratio * float(np.hypot(h["sigma"] / h["health"], r["sigma"] / r["health"]))
+                entry["sigma"] = sigma
+                entry["low"] = ratio - z * sigma - float(allow_high[i])
+                entry["high"] = ratio + z * sigma + float(allow_low[i])
+        out.append(entry)
+    return out
+
+
+def whole_flight_events(
+    health: list[dict[str, Any]], time: np.ndarray, steady: np.ndarray
+) -> list[dict[str, Any]]:
+    """An event of kind WHOLE_FLIGHT for each rotor whose whole-flight health interval lies
+    below 1 (rotor_health, relative_health): a loss beyond what the CG and the scatter of the
+    flight's steady blocks explain. It spans the steady rows (onset, end: the first and last)."""
+    rows = np.flatnonzero(steady)
+    events = []
+    for h in health:
+        if h["high"] is None or h["high"] >= 1.0 or not rows.size:
+            continue
+        events.append(
+            {
+                "kind": WHOLE_FLIGHT,
+                "rotor": h["rotor"],
+                "onset": float(time[rows[0]]),
+                "end": float(time[rows[-1]]),
+                "ended": "whole flight",
+                "health": h["health"],
+                "health_low": max(0.0, h["low"]),
+                "health_high": h["high"],
+                "detected": None,
+                "end_detected": None,
+            }
+        )
+    return events

@@ -173,13 +173,16 @@ def _assess_stretches(
     return arrays, failure
 
 
-def assess(p: Plan, flight: FlightLog, causal: bool = False) -> ReplayRun:
+def assess(
+    p: Plan, flight: FlightLog, causal: bool = False, reference: dict[str, Any] | None = None
+) -> ReplayRun:
     """The assessment of an aligned log and its summary: the stretches outside the hover
     model (on the ground, tumbling, in free fall) are found first and left unassessed (NaN
     rows), the thrust commands are scaled by the first hover's calibration, and each
     assessable stretch is estimated on its own, so that a tumble's data reach neither the
     filter nor the smoother of the flight before it. Events and the summary come from the
-    smoothed estimate, or the causal one with `causal`."""
+    smoothed estimate, or the causal one with `causal`; the whole-flight rotor health relative
+    to a healthy flight's with `reference` (reference_health)."""
     af, rule = p.config.airframe, p.config.log.events
     n = len(flight.time)
     stretches = diagnosis.outside_hover_model(
@@ -215,7 +218,7 @@ def assess(p: Plan, flight: FlightLog, causal: bool = False) -> ReplayRun:
         replay_format.STATUS_SATURATION: flight.saturation,
     }
     run = ReplayRun(p, flight, arrays, {})
-    run.summary = summarise(run, valid, stretches, calibration, causal, failure)
+    run.summary = summarise(run, valid, stretches, calibration, causal, failure, reference)
     run.summary["measurement_noise"] = noise
     return run
 
@@ -281,12 +284,14 @@ def replay(
     start: float | None = None,
     end: float | None = None,
     causal: bool = False,
+    reference: dict[str, Any] | None = None,
 ) -> ReplayRun:
     """Reads, aligns and assesses one log (a `.ulg` file or a ulog2csv folder); start/end
     (s of the log clock) replace the flight window of vehicle_land_detected; `causal`: events
-    and summary from the causal (on-board) estimate instead of the smoothed one. Without a
-    config, the vehicle is identified from the log (quadcap.vehicle) and the summary's
-    `vehicle` says what was found and assumed."""
+    and summary from the causal (on-board) estimate instead of the smoothed one; `reference`:
+    a healthy flight's whole-flight health (reference_health), to which this one's is
+    relative. Without a config, the vehicle is identified from the log (quadcap.vehicle) and
+    the summary's `vehicle` says what was found and assumed."""
     check_window(start, end)
     found = vehicle.identify(path) if config is None else None
     if isinstance(config, Plan):
@@ -295,10 +300,30 @@ def replay(
         p = plan(found.config if found is not None else config)  # type: ignore[arg-type]
     settings = replace(p.config.log, start=start, end=end)
     flight = flightlog.read_flight_log(path, settings, p.config.airframe.f_max)
-    run = assess(p, flight, causal)
+    run = assess(p, flight, causal, reference)
     if found is not None:
         run.summary["vehicle"] = found.summary()
     return run
+
+
+def reference_health(
+    path: str | Path,
+    config: Config | Plan,
+    start: float | None = None,
+    end: float | None = None,
+    causal: bool = False,
+) -> dict[str, Any]:
+    """The whole-flight rotor health of a healthy flight of the vehicle (docs/method.md
+    §9.10), for `replay(reference=...)`: {"log": path, "rotor_health": [...]}. A flight whose
+    own health has a whole-flight loss is no reference (ConfigError)."""
+    run = replay(path, config, start, end, causal)
+    lost = [e["rotor"] for e in run.summary["events"] if e.get("kind") == diagnosis.WHOLE_FLIGHT]
+    if lost:
+        raise ConfigError(
+            f"reference: {path} is not a healthy flight: a whole-flight loss on rotor "
+            + ", ".join(map(str, lost))
+        )
+    return {"log": str(path), "rotor_health": run.summary["rotor_health"]}
 
 
 def summarise(
@@ -308,6 +333,7 @@ def summarise(
     calibration: dict[str, Any],
     causal: bool = False,
     failure: float | None = None,
+    reference: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     a, flight, time = run.arrays, run.flight, run.time
     rule = run.plan.config.log.events
@@ -331,6 +357,11 @@ def summarise(
         d = a[replay_format.SMOOTHED_D if smoothed else replay_format.ESTIMATE_D]
         f = a[replay_format.COMMAND_F]
         diagnosis.explain_events(events, time, d, f, run.plan.config.airframe.B_f, rule)
+    health, steady = _whole_flight_health(run, valid, events, smoothed, reference)
+    events = sorted(
+        events + diagnosis.whole_flight_events(health, time, steady),
+        key=lambda e: (e["onset"], e["rotor"]),
+    )
     lost = next((s for s in stretches if s.reason not in diagnosis.ON_GROUND and s.start > 0), None)
     last = stretches[-1] if stretches else None
     landed = None
@@ -367,7 +398,31 @@ def summarise(
         "rho_hat_exact_min": float(np.nanmin(rho)) if np.isfinite(rho).any() else None,
         "hover_infeasible": intervals(time, rho <= 0.0),
         "estimate_failure_time": failure,
+        "rotor_health": health,
+        "rotor_health_reference": None if reference is None else reference["log"],
     }
+
+
+def _whole_flight_health(
+    run: ReplayRun,
+    valid: np.ndarray,
+    events: list[dict[str, Any]],
+    smoothed: bool,
+    reference: dict[str, Any] | None,
+) -> tuple[list[dict[str, Any]], np.ndarray]:
+    """Each rotor's health over the flight's steady rows, and those rows (docs/method.md
+    §9.10; diagnosis.rotor_health), relative to `reference`'s when given."""
+    a, cfg = run.arrays, run.plan.config
+    af, rule, f = cfg.airframe, cfg.log.events, a[replay_format.COMMAND_F]
+    steady = diagnosis.steady_rows(
+        run.time, a[replay_format.MEASURED_X], f, valid, events, rule, af.f_max,
+        cfg.estimator.guard,
+    )  # fmt: skip
+    d = a[replay_format.SMOOTHED_D if smoothed else replay_format.ESTIMATE_D]
+    health = diagnosis.rotor_health(run.time, d, f, af.B_f, steady, rule.z)
+    if reference is not None:
+        health = diagnosis.relative_health(health, reference["rotor_health"], af.B_f, rule.z)
+    return health, steady
 
 
 CLIMB_SEEN = 2.0  # m: a logged height range beyond this is a flight, whatever the force says
@@ -418,6 +473,13 @@ def format_summary(summary: dict[str, Any]) -> str:
     if not summary["events"]:
         lines.append("  no fault events")
     for e in summary["events"]:
+        if e.get("kind") == diagnosis.WHOLE_FLIGHT:
+            lines.append(
+                f"  rotor {e['rotor']}: whole-flight loss, health {e['health']:.2f} "
+                f"[{e['health_low']:.2f}, {e['health_high']:.2f}] over the steady flight "
+                "(beyond its scatter and what the CG can do)"
+            )
+            continue
         end = "still active at the end" if e["end"] is None else f"to {e['end']:.2f} s"
         lines.append(
             f"  rotor {e['rotor']}: from {e['onset']:.2f} s {end} ({e['ended']}), health "
@@ -433,6 +495,12 @@ def format_summary(summary: dict[str, Any]) -> str:
         if len(sets) > 1:
             named = " or ".join("+".join(map(str, s)) for s in sets)
             lines.append(f"    the data cannot tell rotors {named} apart")
+    lines.extend(rotor_health_lines(summary))
+    for e in summary.get("output_events", []):
+        lines.append(f"  {e['text']}")
+    shown = [m for m in summary.get("autopilot_messages", []) if _worth_showing(m)]
+    for m in shown:
+        lines.append(f"  autopilot at {m['time']:.2f} s: {m['text']}")
     lost, landed = summary["control_lost"], summary["touchdown"]
     if lost is not None:
         lines.append(f"  control lost at {lost['time']:.2f} s ({lost['reason']}): no health after")
@@ -455,6 +523,47 @@ def format_summary(summary: dict[str, Any]) -> str:
         + (f" (first at {infeasible[0][0]:.2f} s)" if infeasible else "")
     )
     return "\n".join(lines)
+
+
+def rotor_health_lines(summary: dict[str, Any]) -> list[str]:
+    """What the summary says of each rotor's whole-flight health (docs/method.md §9.10); none
+    for a summary written before it."""
+    health = summary.get("rotor_health")
+    if not health:
+        return []
+    first, ref = health[0], summary.get("rotor_health_reference")
+    basis = (
+        f"relative to {ref}, the CG moving up to {100 * first['cg_offset']:g} % of the rotor "
+        "distance between flights"
+        if ref
+        else f"a CG up to {100 * first['cg_offset']:g} % of the rotor distance off the middle"
+    )
+    lines = [
+        f"  rotor health            over {first['steady_s']:.1f} s of steady flight "
+        f"({first['blocks']} blocks; interval: -+z sigma of the blocks, {basis})"
+    ]
+    for h in health:
+        if h["health"] is None:
+            lines.append(f"    rotor {h['rotor']}  n/a (no steady flight)")
+            continue
+        span = (
+            "no interval (too little steady flight)"
+            if h["low"] is None
+            else f"[{h['low']:.2f}, {h['high']:.2f}]"
+        )
+        lines.append(f"    rotor {h['rotor']}  {h['health']:.3f} {span}")
+    return lines
+
+
+# What of the autopilot's own messages the summary prints beside quadcap's events: its own
+# fault and crash reports (ArduCopter's "Potential Thrust Loss", "Yaw Imbalance", crash and
+# failsafe texts, its error records) and mode changes; the JSON keeps every message.
+AUTOPILOT_WORDS = ("thrust loss", "imbalance", "crash", "failsafe", "hit ground", "lost", "fail")
+
+
+def _worth_showing(message: dict[str, Any]) -> bool:
+    text = str(message.get("text", "")).lower()
+    return message.get("source") in ("ERR", "MODE") or any(w in text for w in AUTOPILOT_WORDS)
 
 
 def shortfall_lines(short: dict[str, Any]) -> list[str]:
@@ -524,12 +633,13 @@ def replay_one(
     end: float | None,
     output: str | Path,
     causal: bool = False,
+    reference: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Replays one log and writes its results file; the row of the summary table, with the
     error (one line) instead when the log cannot be assessed. Runs in a worker process or on a
     Dask worker (which must see the log's path)."""
     try:
-        run = replay(path, p, start, end, causal)
+        run = replay(path, p, start, end, causal, reference)
         write_results(run, output)
     except Exception as exc:  # any failure of one log is its row; the others go on
         return error_row(path, exc)
@@ -565,6 +675,7 @@ def replay_many(
     scheduler: str | None = None,
     progress: Callable[[int], None] | None = None,
     causal: bool = False,
+    reference: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """Rows of `replay_one` for every log (in order): on `workers` processes (default: every
     core), or as one task per log on the Dask cluster at `scheduler`. progress(1) is called as
@@ -590,7 +701,15 @@ def replay_many(
             return collect(
                 [
                     client.submit(
-                        replay_one, str(log), p, start, end, str(out), causal, pure=False
+                        replay_one,
+                        str(log),
+                        p,
+                        start,
+                        end,
+                        str(out),
+                        causal,
+                        reference,
+                        pure=False,
                     ).result
                     for log, out in jobs
                 ]
@@ -600,9 +719,13 @@ def replay_many(
     count = min(len(logs), workers or os.cpu_count() or 1)
     if count <= 1:
         return collect(
-            [functools.partial(replay_one, log, p, start, end, out, causal) for log, out in jobs]
+            [
+                functools.partial(replay_one, log, p, start, end, out, causal, reference)
+                for log, out in jobs
+            ]
         )
-    return _in_processes([(log, p, start, end, out, causal) for log, out in jobs], count, progress)
+    jobs_args = [(log, p, start, end, out, causal, reference) for log, out in jobs]
+    return _in_processes(jobs_args, count, progress)
 
 
 def _worker(send: Any, args: tuple) -> None:
@@ -684,12 +807,22 @@ def output_paths(logs: list[Path], output: str | None, force: bool) -> tuple[lis
     if len(logs) == 1 and not (output and Path(output).is_dir()):
         result = check_output(Path(output or f"{names[0]}.h5"), "output", force)
         table = check_output(result.with_name(f"{result.stem}-events.csv"), "events table", force)
+        check_output(health_table(table), "rotor health table", force)
         return [result], table
     folder = Path(output) if output else Path.cwd()
     if not folder.is_dir():
         raise ConfigError(f"output: {folder} is not a folder (several logs)")
     results = [check_output(folder / f"{n}.h5", "output", force) for n in names]
-    return results, check_output(folder / EVENTS_TABLE, "events table", force)
+    table = check_output(folder / EVENTS_TABLE, "events table", force)
+    check_output(health_table(table), "rotor health table", force)
+    return results, table
+
+
+def health_table(table: Path) -> Path:
+    """The whole-flight rotor health table beside an events table: rotor-health.csv beside
+    events.csv, <stem>-rotor-health.csv beside <stem>-events.csv."""
+    name = table.name.removesuffix("events.csv") + "rotor-health.csv"
+    return table.with_name(name)
 
 
 def replay_logs(
@@ -703,31 +836,43 @@ def replay_logs(
     scheduler: str | None = None,
     progress: Callable[[int], None] | None = None,
     causal: bool = False,
+    reference: str | Path | None = None,
 ) -> list[dict[str, Any]]:
-    """`quadcap replay`: every log's results file and the events table of all of them; the
-    rows of that table. A single local log's error is raised (nothing is written); with several,
+    """`quadcap replay`: every log's results file, the events table of all of them and its
+    companion of whole-flight rotor health (health_table); the rows of that table. With
+    `reference` (a healthy log of the same vehicle) the health is relative to its own. A
+    single local log's error is raised (nothing is written); with several,
     a bad log is a row with its error and does not stop the others. progress(1) per log."""
     cluster.check_local(workers, scheduler)
     check_window(start, end)
     p = None if config is None else plan(config)  # None: each log's vehicle from the log
+    health = health_table(table)
+    ref = None
+    if reference is not None:
+        own = p if p is not None else plan(vehicle.config_for(reference))
+        ref = reference_health(reference, own, start, end, causal)
     if len(logs) > 1 or scheduler is not None:
         with together():  # every results file and the events table appear together
             files = [staged(out) for out in outputs]
-            rows = replay_many(logs, p, files, start, end, workers, scheduler, progress, causal)
+            rows = replay_many(
+                logs, p, files, start, end, workers, scheduler, progress, causal, ref
+            )
             for row, file, out in zip(rows, files, outputs, strict=True):
                 if row["output"] is not None:
                     row["output"] = str(out)
                 else:  # an error writing names the results file, not its staged name
                     row["error"] = row["error"].replace(str(file), str(out))
             replay_format.write_events(table, rows)
+            replay_format.write_rotor_health(health, rows)
         return rows
     with together():  # the results file and its events table appear together
-        run = replay(logs[0], p, start, end, causal)
+        run = replay(logs[0], p, start, end, causal, ref)
         write_results(run, outputs[0])
         rows = [
             {"log": str(logs[0]), "status": "ok", "output": str(outputs[0]), "summary": run.summary}
         ]
         replay_format.write_events(table, rows)
+        replay_format.write_rotor_health(health, rows)
     if progress is not None:
         progress(1)
     return rows

@@ -46,7 +46,7 @@ import yaml
 from quadcap import interrupt
 from quadcap.airframe import STATE_UNITS, STATES
 from quadcap.config import EVENTS, EventRule
-from quadcap.diagnosis import healthy_scatter
+from quadcap.diagnosis import WHOLE_FLIGHT, healthy_scatter
 from quadcap.formats import epsilon as epsilon_format
 from quadcap.formats import fit as fit_format
 from quadcap.formats import hdf5
@@ -649,6 +649,56 @@ def _events_table(summary: dict[str, Any], clock: _Clock) -> str:
     return _table(header, rows, "sortable") + f"<p class='note'>{html.escape(note)}</p>"
 
 
+def _rotor_health_table(summary: dict[str, Any]) -> str:
+    """Each rotor's health over the steady flight with its interval, as the CLI summary gives
+    it (docs/method.md §9.10); nothing for a file written before it."""
+    health = summary.get("rotor_health")
+    if not health:
+        return ""
+    lost = {e["rotor"] for e in summary.get("events", []) if e.get("kind") == WHOLE_FLIGHT}
+    rows = []
+    for h in health:
+        value = h["health"]
+        span = "" if h["low"] is None else f"[{h['low']:.2f}, {h['high']:.2f}]"
+        rows.append(
+            (
+                h["rotor"],
+                ("" if value is None else f"{value:.3f}", "" if value is None else value),
+                span,
+                "" if h["sigma"] is None else f"{h['sigma']:.4f}",
+                f"-{h['allowance'][0]:.3f} / +{h['allowance'][1]:.3f}",
+                "yes" if h["rotor"] in lost else "no",
+            )
+        )
+    first, ref = health[0], summary.get("rotor_health_reference")
+    note = (
+        f"Over {first['steady_s']:.1f} s of steady flight in {first['blocks']} blocks. "
+        + (
+            f"Relative to the healthy flight {ref}; the CG allowance is what the CG moving "
+            f"{100 * first['cg_offset']:g} % of the rotor distance between flights can do."
+            if ref
+            else f"The CG allowance is what a CG {100 * first['cg_offset']:g} % of the rotor "
+            "distance off the middle can make a healthy rotor read (the model puts it at the "
+            "centre); replay with --reference HEALTHY_LOG to remove it."
+        )
+        + " A whole-flight loss: the interval (health -+ z sigma, widened by the allowance) "
+        "lies below 1."
+    )
+    header = (
+        "rotor",
+        "health",
+        "interval",
+        ("sigma", "standard deviation of the mean of the steady blocks"),
+        ("CG allowance", "how far below / above 1 the CG alone can make a healthy rotor read"),
+        "whole-flight loss",
+    )
+    return (
+        "<h2>Rotor health over the steady flight</h2>"
+        + _table(header, rows, "sortable")
+        + f"<p class='note'>{html.escape(note)}</p>"
+    )
+
+
 def _event_z(r: sim.Results) -> tuple[float, str]:
     """The event rule's z (log.events.z of the file's config: what the events' intervals used)
     and where it came from."""
@@ -915,6 +965,7 @@ def _replay_page(path: Path) -> str:
         + _header(header[1:])
         + "<h2>Fault events</h2>"
         + _events_table(s, clock)
+        + _rotor_health_table(s)
         + "".join(f"<p class='note'>{html.escape(n)}</p>" for n in notes)
         + "<h2>Panels</h2><p class='note'>Drag to pan, wheel to zoom the time axis (linked), "
         "click a legend entry to hide its trace.</p>"

@@ -28,7 +28,14 @@ root attributes            kind, config, quadcap_version, seed (-1), created, su
 /assessment attributes     as a simulation's
 
 CSV (`events.csv`): one row per event; a log without events has one row with empty event
-fields, a log that could not be assessed one row with its error. Columns: EVENT_COLUMNS.
+fields, a log that could not be assessed one row with its error. Columns: EVENT_COLUMNS; `kind`
+is "fault" for a fault event (docs/method.md §9.5), "whole-flight loss" for a rotor whose
+whole-flight health lies below 1 (§9.10).
+
+CSV (`rotor-health.csv` beside `events.csv`, `<stem>-rotor-health.csv` beside
+`<stem>-events.csv`): each rotor's whole-flight health over the steady flight, one row per
+rotor and log (the summary's `rotor_health`); a log that could not be assessed one row with its
+error. Columns: HEALTH_COLUMNS.
 """
 
 from __future__ import annotations
@@ -66,6 +73,7 @@ EVENT_COLUMNS = (
     "log",
     "status",
     "estimate",
+    "kind",
     "rotor",
     "onset_s",
     "detected_s",
@@ -181,6 +189,7 @@ def event_rows(row: dict[str, Any]) -> list[dict[str, Any]]:
     return [
         {
             **base,
+            "kind": e.get("kind", "fault"),
             "rotor": e["rotor"],
             "onset_s": _rounded(e["onset"]),
             "detected_s": _rounded(e.get("detected")),
@@ -191,6 +200,65 @@ def event_rows(row: dict[str, Any]) -> list[dict[str, Any]]:
         }
         for e in s["events"]
     ]
+
+
+HEALTH_COLUMNS = (
+    "log",
+    "status",
+    "estimate",
+    "rotor",
+    "health",
+    "health_low",
+    "health_high",
+    "sigma",
+    "cg_allowance_low",
+    "cg_allowance_high",
+    "cg_offset",
+    "steady_s",
+    "blocks",
+    "relative_to",
+    "whole_flight_loss",
+    "output",
+    "error",
+)
+
+
+def health_rows(row: dict[str, Any]) -> list[dict[str, Any]]:
+    """The rotor-health table rows of one log's `replay.replay_one` result (none for a
+    summary without `rotor_health`)."""
+    base = {"log": row["log"], "status": row["status"], "output": row.get("output") or ""}
+    if row["status"] != "ok":
+        return [{**base, "error": row["error"]}]
+    s = row["summary"]
+    lost = {e["rotor"] for e in s["events"] if e.get("kind") == "whole-flight loss"}
+    return [
+        {
+            **base,
+            "estimate": s["estimate"],
+            "rotor": h["rotor"],
+            "health": _rounded(h["health"]),
+            "health_low": _rounded(h["low"]),
+            "health_high": _rounded(h["high"]),
+            "sigma": _rounded(h["sigma"]),
+            "cg_allowance_low": _rounded(h["allowance"][0]),
+            "cg_allowance_high": _rounded(h["allowance"][1]),
+            "cg_offset": h["cg_offset"],
+            "steady_s": _rounded(h["steady_s"]),
+            "blocks": h["blocks"],
+            "relative_to": s.get("rotor_health_reference") or "",
+            "whole_flight_loss": int(h["rotor"] in lost),
+        }
+        for h in s.get("rotor_health") or []
+    ]
+
+
+def write_rotor_health(path: str | Path, rows: list[dict[str, Any]]) -> None:
+    """The CSV table of every log's whole-flight rotor health, atomically."""
+    with hdf5.atomic_path(path) as tmp, open(tmp, "w", newline="") as out:
+        writer = csv.DictWriter(out, fieldnames=HEALTH_COLUMNS, restval="")
+        writer.writeheader()
+        for row in rows:
+            writer.writerows(health_rows(row))
 
 
 def _rounded(value: float | None) -> float | str:
