@@ -1,9 +1,11 @@
-"""Replay of recorded PX4 flights: the simulation's assessment (fault EKF, k_hat, rho_hat, P) in
-C++ on a log's measured states and thrust commands, then fault events and the summary.
+"""Replay of recorded PX4 and ArduPilot flights: the simulation's assessment (fault EKF, k_hat,
+rho_hat, P) in C++ on a log's measured states and thrust commands, then fault events and the
+summary.
 
 Data flow: `Config` -> `scenario.plan` (facet table, rho_hat's surrogate and epsilon resolved
 once) -> per log:
-`flightlog.read_flight_log` (one clock) -> `_core.run_replay` (GIL released) -> arrays ->
+`flightlog.read_raw` -> `mixer.check_outputs` (outputs that left the mixer) -> `flightlog.align`
+(one clock) -> `_core.run_replay` (GIL released) -> arrays ->
 events / summary -> `formats.replay`. Many logs run in processes on every core, or as tasks on
 a Dask cluster; each task reads, assesses and writes one log and returns its table row.
 """
@@ -23,7 +25,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from quadcap import _core, cluster, diagnosis, flightlog, interrupt, vehicle
+from quadcap import _core, cluster, diagnosis, flightlog, interrupt, mixer, vehicle
 from quadcap.airframe import STATES
 from quadcap.config import Config, measure_units
 from quadcap.flightlog import FlightLog
@@ -299,8 +301,14 @@ def replay(
     else:
         p = plan(found.config if found is not None else config)  # type: ignore[arg-type]
     settings = replace(p.config.log, start=start, end=end)
-    flight = flightlog.read_flight_log(path, settings, p.config.airframe.f_max)
+    raw = flightlog.read_raw(path)
+    commanded, outputs, check = mixer.check_outputs(raw, settings.motors)
+    flight = flightlog.align(commanded, settings, p.config.airframe.f_max)
+    if outputs:  # the file keeps the logged commands beside the thrust the mixer asked for
+        flight.command = flightlog.align(raw, settings, p.config.airframe.f_max).command
     run = assess(p, flight, causal, reference)
+    run.summary["output_events"] = outputs
+    run.summary["output_check"] = check
     if found is not None:
         run.summary["vehicle"] = found.summary()
     return run
