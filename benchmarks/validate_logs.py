@@ -4,7 +4,9 @@ causal (on-board) estimate, one table row each.
 Logs: the seven RflyMAD HIL logs (../shared, config `rflymad-hil` unchanged; motor 1 fails at
 its PWM jump), the synthetic cases of tests/realistic_log.py (written to a temporary folder;
 truth from their scenario), and the shared px4-quadx log, whose truth we do not have: its
-events only. Metrics and goals: tests/log_metrics.py (shared with tests/test_validation.py).
+events only. Then the twenty ArduPilot SITL flights of ../shared, replayed without a config
+(labels from their README), and every labelled PX4 log with and without its config. Metrics
+and goals: tests/log_metrics.py (shared with tests/test_validation.py).
 
     python benchmarks/validate_logs.py [--json]
 """
@@ -149,6 +151,77 @@ def events_text(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def ardupilot_rows() -> list[dict]:
+    """The twenty ArduCopter SITL flights, replayed without a config (the vehicle from the
+    log), one row each (tests/log_metrics.py score_ardupilot)."""
+    rows = []
+    for name, label in sorted(lm.ardupilot_labels().items()):
+        started = time.perf_counter()
+        run = replay.replay(lm.ARDUPILOT / name, None)
+        row = lm.score_ardupilot(name, run, label)
+        row["seconds"] = time.perf_counter() - started
+        rows.append(row)
+    return rows
+
+
+def ardupilot_table(rows: list[dict]) -> str:
+    head = (
+        f"{'flight':<17} {'motors':<7} {'named':<9} {'delay s':<13} {'others':<7} "
+        f"{'lead s':<12} {'lost s':>7} {'strike':>7} {'time s':>6}  goal"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(
+            f"{r['log']:<17} {' '.join(map(str, r['motors'])):<7} "
+            f"{' '.join(map(str, r['named'])) or '-':<9} "
+            f"{'/'.join(_f(v, '+.2f') for v in r['delays'].values()):<13} "
+            f"{' '.join(map(str, r['others'])) or '-':<7} "
+            f"{'/'.join(_f(r['leads'].get(m)) for m in r['motors']):<12} "
+            f"{_f(r['control_lost']):>7} {_f(r['strike']):>7} {r['seconds']:>6.1f}  "
+            f"{'met' if lm.ardupilot_goal(r) else 'MISSED'}"
+        )
+    met = sum(map(lm.ardupilot_goal, rows))
+    exact = sum(r["named"] == sorted(r["motors"]) for r in rows)
+    lines.append(
+        f"ArduPilot SITL, no config: {met}/{len(rows)} meet every goal (exactly the labelled "
+        f"motors, each within {lm.ARDUPILOT_WITHIN} s of its label and before ArduCopter's "
+        f"message, control lost before the ground strike); exactly the motors in {exact}"
+    )
+    return "\n".join(lines)
+
+
+def zero_config_rows() -> list[dict]:
+    """Every labelled PX4 log replayed with its packaged config and without one: the smoothed
+    events side by side (same rotors, onsets within 0.1 s, levels within 0.05)."""
+    rows = []
+    logs = [(name, path, "rflymad-hil") for name, path, _ in lm.rflymad_logs()]
+    logs.append((rl.REAL_LOG.name, rl.REAL_LOG, "px4-quadx"))
+    for name, path, packaged in logs:
+        given = replay.replay(path, load_config(packaged_config(packaged))).summary["events"]
+        found = replay.replay(path, None).summary["events"]
+        same = len(given) == len(found) and all(
+            a["rotor"] == b["rotor"]
+            and abs(a["onset"] - b["onset"]) <= 0.1
+            and abs(a["health"] - b["health"]) <= 0.05
+            for a, b in zip(given, found, strict=False)
+        )
+        rows.append({"log": name, "config": given, "no config": found, "same": same})
+    return rows
+
+
+def zero_config_table(rows: list[dict]) -> str:
+    def events(es: list[dict]) -> str:
+        return ", ".join(f"{e['rotor']}@{e['onset']:.2f} ({e['health']:.2f})" for e in es) or "-"
+
+    lines = [f"{'log':<27} {'same':<4}  with its config | without a config"]
+    for r in rows:
+        lines.append(
+            f"{r['log'][:27]:<27} {'yes' if r['same'] else 'no':<4}  {events(r['config'])} | "
+            f"{events(r['no config'])}"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
@@ -166,7 +239,11 @@ def main() -> None:
     print("synthetic seeds (simulation, log): " + ", ".join(
         f"{c.name} {c.seed}/{c.log_seed}" for c in rl.CASES))  # fmt: skip
     print(events_text(rows))
-    print(f"\n{len(rows)} replays in {time.perf_counter() - started:.1f} s")
+    print()
+    print(ardupilot_table(ardupilot_rows()))
+    print()
+    print(zero_config_table(zero_config_rows()))
+    print(f"\nin {time.perf_counter() - started:.1f} s")
 
 
 if __name__ == "__main__":

@@ -156,3 +156,81 @@ def error_ratio(smoothed: dict[str, Any], causal: dict[str, Any]) -> float | Non
 
 def rflymad_logs() -> list[tuple[str, Path, list[TrueFault]]]:
     return [(name, RFLYMAD / name, rflymad_truth(e, jump)) for name, e, jump in RFLYMAD_CASES]
+
+
+# ---------------------------------------------------------------- ArduPilot SITL flights
+
+ARDUPILOT = SHARED / "ardupilot-sitl-motor-failure"
+ARDUPILOT_WITHIN = 0.3  # s, each labelled motor's first event against its label
+_ROW = (
+    r"^\| (?P<file>\S+\.bin) \| \S+ \| (?P<motors>[\d ]+) \| (?P<held>[\d. -]+) \| "
+    r"(?P<off>[\d. ]+) \| (?P<strike>[\w. ]+) \| (?P<loss>[\d.-]+) \|"
+)
+
+
+def ardupilot_labels() -> dict[str, dict[str, Any]]:
+    """The data set README's table: per file the motors taken away, each one's label (the
+    first of 'output held at 1500' and 'output 1000'), the first ground strike (None: none
+    logged) and ArduCopter's first 'Potential Thrust Loss' (None: never)."""
+    import re
+
+    out = {}
+    for line in (ARDUPILOT / "README.md").read_text().splitlines():
+        m = re.match(_ROW, line)
+        if not m:
+            continue
+        motors = [int(v) for v in m["motors"].split()]
+        held = [None if v == "-" else float(v) for v in m["held"].split()]
+        off = [float(v) for v in m["off"].split()]
+        out[m["file"]] = {
+            "motors": motors,
+            "label": {
+                r: min(v for v in (h, o) if v is not None)
+                for r, h, o in zip(motors, held, off, strict=True)
+            },
+            "strike": None if "none" in m["strike"] else float(m["strike"]),
+            "thrust_loss": None if m["loss"] == "-" else float(m["loss"]),
+        }
+    return out
+
+
+def score_ardupilot(name: str, run: Any, label: dict[str, Any]) -> dict[str, Any]:
+    """One SITL flight: the motors with any event (output or health), each labelled motor's
+    first event against its label, the others blamed, control lost against the ground strike,
+    and the lead of each first event over ArduCopter's own thrust-loss message."""
+    s = run.summary
+    events = s["events"] + s.get("output_events", [])
+    first: dict[int, float] = {}
+    for e in events:
+        first[e["rotor"]] = min(first.get(e["rotor"], math.inf), e["onset"])
+    lost = s["control_lost"]
+    lost_t = None if lost is None else lost["time"]
+    delays = {r: first[r] - label["label"][r] if r in first else None for r in label["motors"]}
+    loss = label["thrust_loss"]
+    leads = {r: None if loss is None or r not in first else loss - first[r] for r in first}
+    strike = label["strike"]
+    lost_ok = lost_t is None if strike is None else lost_t is not None and lost_t < strike
+    return {
+        "log": name,
+        "motors": label["motors"],
+        "named": sorted(first),
+        "others": sorted(set(first) - set(label["motors"])),
+        "delays": delays,
+        "leads": leads,
+        "control_lost": lost_t,
+        "strike": strike,
+        "lost_ok": lost_ok,
+        "output_events": len(s.get("output_events", [])),
+        "explained": len(s.get("explained_events", [])),
+    }
+
+
+def ardupilot_goal(row: dict[str, Any]) -> bool:
+    """Exactly the labelled motors, each within ARDUPILOT_WITHIN of its label and before the
+    autopilot's own message, and control lost before the ground strike (never without one)."""
+    return (
+        row["named"] == sorted(row["motors"])
+        and all(d is not None and abs(d) <= ARDUPILOT_WITHIN for d in row["delays"].values())
+        and all(lead is None or lead > 0 for lead in row["leads"].values())
+        and row["lost_ok"]
+    )

@@ -348,3 +348,49 @@ def test_height_lost_follows_a_fall_past_the_end_of_its_fault():
     assert event["sink_rate"] == 5.0
     assert lost["height_lost"] == pytest.approx(10.0, abs=0.11)
     assert calm["height_lost"] == 0.0 and calm["sink_rate"] == 0.0
+
+
+def test_a_spin_beyond_the_yaw_rate_limit_is_a_loss_of_control():
+    """A yaw rate past rule.yaw_rate_limit (200 deg/s) is a spinning stretch; 190 deg/s, a
+    fast but commanded turn, is not."""
+    time, x, f = hover_flight(20.0)
+    x[(time >= 4) & (time < 6), 6] = np.radians(190.0)
+    spin = (time >= 10) & (time < 12)
+    x[spin, 6] = np.radians(210.0)
+    stretches = diagnosis.outside_hover_model(time, x, f, MASS, G, RULE)
+    assert [(s.reason, time[s.start], time[s.stop - 1]) for s in stretches] == [
+        (diagnosis.SPINNING, time[spin][0], time[spin][-1])
+    ]
+
+
+def test_a_health_event_is_explained_by_a_departed_output_only_when_its_loss_fits():
+    """Rotor 1's output left the mixer at 5 s. The fault vector of a loss of rotor 1 alone
+    explains an event the health fit put on rotor 2; a loss of rotors 1 and 2 together does
+    not, nor does an event on rotor 2 long before rotor 1's output went."""
+    bf = np.array(
+        [
+            [1.0] * 4,
+            [-0.16, 0.16, 0.16, -0.16],
+            [0.16, -0.16, 0.16, -0.16],
+            [0.02, 0.02, -0.02, -0.02],
+        ]
+    )
+    time = np.arange(0.0, 10.0, 0.02)
+    f = np.full((len(time), 4), MASS * G / 4)
+    rng = np.random.default_rng(4)
+    outputs = [{"rotor": 1, "onset": 5.0}]
+    event = {"rotor": 2, "onset": 5.1, "end": None}
+
+    def split(loss: np.ndarray) -> tuple[list, list]:
+        d = np.where(time[:, None] >= 5.0, bf @ (loss * f[0]), 0.0)
+        d = d + 0.01 * rng.standard_normal(d.shape)
+        return diagnosis.explained_by_outputs([event], outputs, time, d, f, bf, RULE)
+
+    kept, explained = split(np.array([0.8, 0.0, 0.0, 0.0]))
+    assert kept == [] and explained[0]["explained_by_outputs"] == [1]
+    kept, explained = split(np.array([0.8, 0.6, 0.0, 0.0]))
+    assert kept == [event] and explained == []
+    early = {**event, "onset": 1.0}
+    assert diagnosis.explained_by_outputs(
+        [early], outputs, time, np.zeros((len(time), 4)), f, bf, RULE
+    ) == ([early], [])

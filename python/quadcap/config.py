@@ -1058,6 +1058,7 @@ class EventRule:
     evidence: float = 1.0  # s, CUSUM evidence (loss beyond min_loss / 2 in sigmas, summed in time)
     z: float = 3.0  # half-width of the health's interval, standard deviations
     attitude_limit: float = 60.0  # deg, |phi| or |theta| beyond: control lost
+    yaw_rate_limit: float = 200.0  # deg/s, |r| beyond: spinning, control lost
     free_fall: float = 0.7  # g, vertical acceleration below -free_fall g: free fall
     ground_force: float = 0.3  # weights, upward force beyond the commanded thrust: on the ground
     ground_effect: float = 1.0  # m above the ground level: rotors in ground effect
@@ -1157,6 +1158,15 @@ EVENTS = Table(
             "deg",
             positive=True,
             maximum=90.0,
+        ),
+        Key(
+            "yaw_rate_limit",
+            "number",
+            200.0,
+            "yaw rate beyond this: spinning, control lost (the largest yaw rate PX4 and "
+            "ArduCopter command by default: MC_YAWRATE_MAX 200, PILOT_Y_RATE 202.5 deg/s)",
+            "deg/s",
+            positive=True,
         ),
         Key(
             "free_fall",

@@ -23,7 +23,7 @@ from quadcap.config import EventRule
 from quadcap.schema import ConfigError
 
 GROUND, NEAR_GROUND = "on the ground", "near the ground"
-ATTITUDE, FREE_FALL = "attitude", "free fall"
+ATTITUDE, FREE_FALL, SPINNING = "attitude", "free fall", "spinning"
 ON_GROUND = (GROUND, NEAR_GROUND)
 
 
@@ -80,7 +80,9 @@ def outside_hover_model(
 ) -> list[Stretch]:
     """The stretches where the hover model does not hold, in time order: on the ground (the
     upward force exceeds the commanded thrust by `rule.ground_force` of the weight: the ground
-    carries the vehicle), attitude beyond `rule.attitude_limit` (tumbling), free fall
+    carries the vehicle), attitude beyond `rule.attitude_limit` (tumbling), a yaw rate beyond
+    `rule.yaw_rate_limit` (spinning: more than either autopilot commands, the vehicle has lost
+    yaw control, and the hover model's yaw moment misses the spin's drag), free fall
     (vertical acceleration below -`rule.free_fall` g, with the force short of the commanded
     thrust by `rule.ground_force` of the weight: an autopilot that cuts the thrust to brake a
     climb falls as it asks and is not out of control), or near the ground (where ground effect
@@ -99,6 +101,7 @@ def outside_hover_model(
     # falling, and by more than the commands explain (the mirror of the ground test)
     falling = (a < -rule.free_fall * gravity) & (excess < -rule.ground_force)
     reasons[falling] = FREE_FALL  # to the attitude
+    reasons[np.abs(x[:, 6]) > np.radians(rule.yaw_rate_limit)] = SPINNING
     reasons[(np.abs(x[:, 0]) > limit) | (np.abs(x[:, 1]) > limit)] = ATTITUDE
     free = reasons == ""
     for a0, b0 in runs(reasons == GROUND):
@@ -406,7 +409,7 @@ def measurement_noise(
 
 
 def sparsest_explanations(
-    a: np.ndarray, d: np.ndarray, spread: np.ndarray, max_size: int = 4
+    a: np.ndarray, d: np.ndarray, spread: np.ndarray, max_size: int = 4, lowest: float = 0.0
 ) -> list[tuple[int, ...]]:
     """The smallest sets of faulty rotors (0-based, sorted) that explain a wrench loss: d (4,
     N and N m, rows [T, L, M, N]) is within +-spread per channel of A (1 - k) for some k in
@@ -416,7 +419,8 @@ def sparsest_explanations(
     This is the sparsity prior of docs/method.md §5.2 made explicit: few rotors fail at once, so
     the least number of faulty rotors that the data allow is the diagnosis, and two or more sets
     of that size are rotors the data cannot tell apart. Each set is one feasibility LP:
-    min t subject to |A_S e_S - d| <= t spread, 0 <= e_S <= 1, and it explains d if t <= 1."""
+    min t subject to |A_S e_S - d| <= t spread, lowest <= e_S <= 1, and it explains d if
+    t <= 1 (`lowest` below 0: the rotors may also give more than commanded)."""
     d, spread = np.asarray(d, float), np.maximum(np.asarray(spread, float), 1e-12)
     if np.all(np.abs(d) <= spread):
         return [()]
@@ -432,7 +436,7 @@ def sparsest_explanations(
                 np.r_[np.zeros(size), 1.0],
                 A_ub=np.block([[a_s, -ones], [-a_s, -ones]]),
                 b_ub=np.r_[scaled, -scaled],
-                bounds=[(0.0, 1.0)] * size + [(0.0, None)],
+                bounds=[(lowest, 1.0)] * size + [(0.0, None)],
                 method="highs",
             )
             if lp.status == 0 and lp.fun <= 1.0:
@@ -477,6 +481,47 @@ def explain_events(
         if not rows.any():
             continue
         e["explained_by"] = faulty_rotors(bf, d[rows], f[rows], rule.z)
+
+
+def explained_by_outputs(
+    events: list[dict[str, Any]],
+    outputs: list[dict[str, Any]],
+    time: np.ndarray,
+    d: np.ndarray,
+    f: np.ndarray,
+    bf: np.ndarray,
+    rule: EventRule,
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """(the events, those of them a departed output explains): a health event on a rotor whose
+    output still follows the mixer, starting while other outputs have left it (from `rule.regain`
+    s before their onset: the smoothed estimate moves ahead of a change), is explained by them
+    when the mean fault vector over its rows is within rule.z standard deviations of a change
+    of those rotors' thrust alone, a loss or a gain of up to their command (A = B_f diag(mean
+    f) restricted to them, sparsest_explanations' LP).
+    The output check saw those rotors go; the health fit spreads their loss over rotors whose
+    columns of B_f it cannot tell apart from theirs (docs/method.md §9.12)."""
+    kept, explained = [], []
+    for e in events:
+        # the outputs gone by the event's onset (allowing the smoother's lead); an event on a
+        # rotor whose own output has gone by then is that output's
+        gone = sorted(o["rotor"] for o in outputs if e["onset"] >= o["onset"] - rule.regain)
+        end = time[-1] if e["end"] is None else e["end"]
+        rows = (time >= e["onset"]) & (time <= end) & np.all(np.isfinite(d), axis=1)
+        if not gone or e["rotor"] in gone or not rows.any():
+            kept.append(e)
+            continue
+        cols = [r - 1 for r in gone]
+        with np.errstate(over="ignore", invalid="ignore"):
+            a = (bf * f[rows].mean(axis=0))[:, cols]
+            mean, spread = d[rows].mean(axis=0), rule.z * d[rows].std(axis=0)
+        found = np.isfinite(a).all() and np.isfinite(mean).all() and np.isfinite(spread).all()
+        # a departed output may give more than the mixer asks as well as less (a hold above it)
+        sets = sparsest_explanations(a, mean, spread, len(cols), -1.0) if found else []
+        if sets not in ([], [()]):
+            explained.append({**e, "explained_by_outputs": gone})
+        else:
+            kept.append(e)
+    return kept, explained
 
 
 def height_lost(events: list[dict[str, Any]], time: np.ndarray, x: np.ndarray) -> None:

@@ -304,8 +304,10 @@ def check_outputs(raw: RawLog, motors: tuple[int, ...]) -> tuple[RawLog, list, d
     """(the log with each departed output replaced, from its event's onset, by the PWM the
     mixer asked for; the output events, rotors by `motors` (log.motors: the rotor of motor
     output k); what the check used). A departed motor's command is then what the autopilot
-    asked of it, and its health what it delivered of that: about 0 for a motor switched off,
-    what the held value gives of the demand for a held one, and the capability follows.
+    asked of it, and its health what it delivered of that: 0 for a motor switched off, what
+    the held value gives of the demand for a held one (clipped at 1 where the hold is above
+    the demand: the health model has no word for more than asked), and the capability
+    follows.
     Logs without the autopilot's demands (PX4's are not compared yet) pass unchanged."""
     none = {"source": None}
     if raw.identity.get("autopilot") != "ardupilot":

@@ -307,6 +307,18 @@ def replay(
     if outputs:  # the file keeps the logged commands beside the thrust the mixer asked for
         flight.command = flightlog.align(raw, settings, p.config.airframe.f_max).command
     run = assess(p, flight, causal, reference)
+    if outputs:
+        smoothed = run.summary["estimate"] == "smoothed"
+        d = run.arrays[replay_format.SMOOTHED_D if smoothed else replay_format.ESTIMATE_D]
+        run.summary["events"], run.summary["explained_events"] = diagnosis.explained_by_outputs(
+            run.summary["events"],
+            outputs,
+            run.time,
+            d,
+            run.arrays[replay_format.COMMAND_F],
+            p.config.airframe.B_f,
+            p.config.log.events,
+        )
     run.summary["output_events"] = outputs
     run.summary["output_check"] = check
     if found is not None:
@@ -506,6 +518,12 @@ def format_summary(summary: dict[str, Any]) -> str:
     lines.extend(rotor_health_lines(summary))
     for e in summary.get("output_events", []):
         lines.append(f"  {e['text']}")
+    for e in summary.get("explained_events", []):
+        gone = " and ".join(map(str, e["explained_by_outputs"]))
+        lines.append(
+            f"  rotor {e['rotor']}: health {e['health']:.2f} from {e['onset']:.2f} s, explained "
+            f"by the output of rotor {gone} leaving the mixer (not a fault of its own)"
+        )
     shown = [m for m in summary.get("autopilot_messages", []) if _worth_showing(m)]
     for m in shown:
         lines.append(f"  autopilot at {m['time']:.2f} s: {m['text']}")

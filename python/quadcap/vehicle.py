@@ -69,6 +69,17 @@ DEFAULTS: dict[str, Any] = {
 }
 
 
+# rho_T's zero-order-hold steps N for a zero-config replay by rotor count: a replay evaluates
+# the exact margin at every row of the log with a new health, so the facet table's size sets
+# its cost (docs/config.md, "What N costs": at N = 8 a hexacopter's table has 88,792 rows and
+# took 4 ms a row, at N = 4 1,196); the packaged quadrotor configs' 8 up to 4 rotors.
+REPLAY_STEPS = {4: 8, 5: 6, 6: 4, 7: 3, 8: 3}
+
+
+def replay_steps(rotors: int) -> int:
+    return REPLAY_STEPS.get(rotors, 2)
+
+
 @dataclass(frozen=True)
 class Geometry:
     """What an autopilot's parameters say of the vehicle: rotors (angle deg, arm m, spin,
@@ -296,7 +307,7 @@ def _document(
         "log": geometry.log,
         "controller": DEFAULTS["controller"],
         "estimator": estimator,
-        "assessment": DEFAULTS["assessment"],
+        "assessment": {**DEFAULTS["assessment"], "N": replay_steps(len(geometry.rotors))},
     }
 
 

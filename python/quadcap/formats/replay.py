@@ -184,9 +184,20 @@ def event_rows(row: dict[str, Any]) -> list[dict[str, Any]]:
         capability_min=_rounded(s["capability_min"]),
         rho_hat_exact_min=_rounded(s["rho_hat_exact_min"]),
     )
-    if not s["events"]:
+    outputs = [
+        {
+            **base,
+            "kind": "output",
+            "rotor": e["rotor"],
+            "onset_s": _rounded(e["onset"]),
+            "end_s": _rounded(e["end"]),
+            "ended": e["text"],
+        }
+        for e in s.get("output_events", [])
+    ]
+    if not s["events"] and not outputs:
         return [base]
-    return [
+    return outputs + [
         {
             **base,
             "kind": e.get("kind", "fault"),
