@@ -120,6 +120,9 @@ class FlightLog:
     saturation: np.ndarray  # N multirotor_motor_limits.saturation_status, held (NaN: not logged)
     thrust_info: dict[str, Any] = field(default_factory=dict)  # limits, fac and their sources
     messages: list[dict[str, Any]] = field(default_factory=list)  # RawLog.messages
+    # N x m the thrust of the logged outputs where `f` differs from it (an output that left the
+    # mixer: f is what the mixer asked of it, quadcap.mixer); None: f is that thrust
+    delivered: np.ndarray | None = None
 
 
 # ---------------------------------------------------------------- reading

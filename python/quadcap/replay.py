@@ -187,8 +187,11 @@ def assess(
     to a healthy flight's with `reference` (reference_health)."""
     af, rule = p.config.airframe, p.config.log.events
     n = len(flight.time)
+    # where the model holds is a question of the thrust the motors gave, not of what the
+    # mixer asked of an output that had left it
+    delivered = flight.f if flight.delivered is None else flight.delivered
     stretches = diagnosis.outside_hover_model(
-        flight.time, flight.x, flight.f, af.mass, af.gravity, rule
+        flight.time, flight.x, delivered, af.mass, af.gravity, rule
     )
     valid = diagnosis.assessable(n, stretches)
     calibration = diagnosis.hover_thrust_scale(
@@ -305,7 +308,8 @@ def replay(
     commanded, outputs, check = mixer.check_outputs(raw, settings.motors)
     flight = flightlog.align(commanded, settings, p.config.airframe.f_max)
     if outputs:  # the file keeps the logged commands beside the thrust the mixer asked for
-        flight.command = flightlog.align(raw, settings, p.config.airframe.f_max).command
+        logged = flightlog.align(raw, settings, p.config.airframe.f_max)
+        flight.command, flight.delivered = logged.command, logged.f
     run = assess(p, flight, causal, reference)
     if outputs:
         smoothed = run.summary["estimate"] == "smoothed"
