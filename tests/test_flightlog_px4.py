@@ -173,7 +173,32 @@ HAND_CURVES = {
         {"c_t": 1.6575e-5, "a": 1197.53, "b": 238.2},
         lambda s, f_max, r: 1.6575e-5 * np.maximum(1197.53 * s * r + 238.2, 0.0) ** 2,
     ),
+    "ardupilot": (
+        {"expo": 0.65, "spin_min": 0.15, "spin_max": 0.95},
+        lambda s, f_max, r: (
+            f_max
+            * (
+                0.35 * (np.clip((s - 0.15) / 0.8, 0.0, 1.0) * r)
+                + 0.65 * (np.clip((s - 0.15) / 0.8, 0.0, 1.0) * r) ** 2
+            )
+        ),
+    ),
 }
+
+
+def test_the_ardupilot_curve_inverts_arducopters_output():
+    """ArduCopter's output for a thrust share T (tests/dataflash_log.pwm_of_share, the mixer's
+    forward direction: the root of (1 - e) a + e a^2 = T on spin_min .. spin_max) read back
+    by the ardupilot model gives f_max T, to the PWM's rounding."""
+    from dataflash_log import pwm_of_share
+
+    share = np.linspace(0.0, 1.0, 21)
+    s = (pwm_of_share(share) - 1000.0) / 1000.0
+    parameters = {"expo": 0.65, "spin_min": 0.15, "spin_max": 0.95}
+    f = flightlog.thrust(
+        ThrustModel("ardupilot", parameters), s[:, None], np.array([[5.0]]), parameters
+    )
+    np.testing.assert_allclose(f[:, 0], 5.0 * share, atol=1e-12)
 
 
 def test_every_thrust_model_is_its_curve():
