@@ -125,7 +125,7 @@ def frame_rotors(frame_class: int, frame_type: int, where: str = "") -> list[tup
         )
         raise ConfigError(
             f"{where}FRAME_CLASS {frame_class:g} / FRAME_TYPE {frame_type:g}: not a frame "
-            f"quadcap models from the log; known: {known} (or give --config)"
+            f"quadcap models from the log; known: {known} (or give the vehicle in a config)"
         )
     return [(float(angle % 360.0), spin) for angle, spin in entry[1]]
 

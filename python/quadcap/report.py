@@ -679,7 +679,7 @@ def _rotor_health_table(summary: dict[str, Any]) -> str:
             if ref
             else f"The CG allowance is what a CG {100 * first['cg_offset']:g} % of the rotor "
             "distance off the middle can make a healthy rotor read (the model puts it at the "
-            "centre); replay with --reference HEALTHY_LOG to remove it."
+            "centre); a replay relative to a healthy flight of the vehicle removes it."
         )
         + " A whole-flight loss: the interval (health -+ z sigma, widened by the allowance) "
         "lies below 1."
