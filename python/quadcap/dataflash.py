@@ -40,10 +40,11 @@ from pymavlink import DFReader
 from quadcap.flightlog import RawLog
 from quadcap.schema import ConfigError
 
-# The messages the assessment reads (DFReader skips the others unparsed).
+# The messages the assessment reads. ESC (rotor speed) is not read yet: the SITL logs' RPM is 0
+# throughout, and telling a damaged prop from a stopped motor by it is still to be built.
 MESSAGES = (
-    "ATT", "RATE", "IMU", "CTUN", "PSCN", "PSCE", "PSCD", "BAT", "ESC", "MOTB",
-    "MODE", "MSG", "EV", "ERR", "PARM", "RCOU", "GPS",
+    "ATT", "RATE", "IMU", "CTUN", "PSCD", "BAT", "MOTB", "MODE", "MSG", "EV", "ERR", "PARM",
+    "RCOU", "GPS",
 )  # fmt: skip
 
 MOTOR_FUNCTION = 33  # SERVOn_FUNCTION of motor 1; motor k is 32 + k (k = 1 .. 12)
@@ -155,11 +156,15 @@ def _messages(path: Path) -> dict[str, list[dict[str, Any]]]:
     found: dict[str, list[dict[str, Any]]] = {name: [] for name in MESSAGES}
     try:
         with contextlib.redirect_stdout(io.StringIO()):
+            # every message in turn, the wanted ones kept: DFReader's own type filter
+            # (recv_match) seeks per message and costs more than it skips
             while True:
-                m = reader.recv_match(type=list(MESSAGES))
+                m = reader.recv_msg()
                 if m is None:
                     break
-                found[m.get_type()].append(m.to_dict())
+                rows = found.get(m.get_type())
+                if rows is not None:
+                    rows.append(m.to_dict())
     except Exception as exc:  # a damaged record DFReader cannot step over
         raise ConfigError(f"{path}: damaged DataFlash log ({exc})") from None
     finally:
@@ -407,9 +412,6 @@ def read_dataflash(path: Path) -> RawLog:
     for name, columns in (("RATE", rate), ("CTUN", ctun), ("MOTB", _columns(found["MOTB"]))):
         if columns:
             topics[(name, 0)] = columns
-    esc = _columns(found["ESC"])  # one row per ESC instance: kept whole for the rotor speed
-    if esc:
-        topics[("ESC", 0)] = esc
     messages = [
         {"time": m["TimeUS"] * 1e-6, "source": "MSG", "text": str(m["Message"])}
         for m in found["MSG"]

@@ -298,13 +298,13 @@ def replay(
     relative. Without a config, the vehicle is identified from the log (quadcap.vehicle) and
     the summary's `vehicle` says what was found and assumed."""
     check_window(start, end)
-    found = vehicle.identify(path) if config is None else None
+    raw = flightlog.read_raw(path)
+    found = vehicle.identify(path, raw=raw) if config is None else None
     if isinstance(config, Plan):
         p = config
     else:
         p = plan(found.config if found is not None else config)  # type: ignore[arg-type]
     settings = replace(p.config.log, start=start, end=end)
-    raw = flightlog.read_raw(path)
     commanded, outputs, check = mixer.check_outputs(raw, settings.motors)
     flight = flightlog.align(commanded, settings, p.config.airframe.f_max)
     if outputs:  # the file keeps the logged commands beside the thrust the mixer asked for

@@ -307,7 +307,14 @@ def _document(
         "log": geometry.log,
         "controller": DEFAULTS["controller"],
         "estimator": estimator,
-        "assessment": {**DEFAULTS["assessment"], "N": replay_steps(len(geometry.rotors))},
+        "assessment": {
+            **DEFAULTS["assessment"],
+            "N": replay_steps(len(geometry.rotors)),
+            "epsilon_trials": {
+                **DEFAULTS["assessment"]["epsilon_trials"],
+                "steps": replay_steps(len(geometry.rotors)),  # epsilon's ball: the same rho_T
+            },
+        },
     }
 
 
@@ -453,11 +460,13 @@ def command_rate(raw: RawLog) -> float:
     return float(1.0 / np.median(np.diff(t))) if len(t) > 1 else 1.0
 
 
-def identify(path: str | Path, rule: EventRule | None = None) -> Identified:
+def identify(
+    path: str | Path, rule: EventRule | None = None, raw: RawLog | None = None
+) -> Identified:
     """The vehicle of one log (a `.ulg` file, a ulog2csv folder, or a log of another autopilot
-    in AUTOPILOTS) as a config a replay can run with."""
+    in AUTOPILOTS) as a config a replay can run with; `raw`: the log already read."""
     rule = rule or EventRule()
-    raw = flightlog.read_raw(path)
+    raw = flightlog.read_raw(path) if raw is None else raw
     autopilot = str(raw.identity.get("autopilot", "px4"))
     if autopilot not in AUTOPILOTS:
         raise ConfigError(f"{raw.path}: no vehicle rule for {autopilot} logs (`config`)")
