@@ -244,3 +244,35 @@ def test_the_labelled_sitl_flights_name_exactly_their_motors():
             )
             record = t_out[np.searchsorted(t_out, change)]
             assert abs(e["onset"] - record) <= 0.3, (name, e["rotor"])
+
+
+@pytest.mark.parametrize("damage", ["empty", "cut", "flipped", "ulog"])
+def test_a_damaged_dataflash_log_is_one_line_or_read_and_pymavlink_prints_nothing(
+    tmp_path, runs, capfd, damage
+):
+    """DFReader reports damage by printing (on stdout, on stderr, and from its C indexer past
+    Python's streams): none of it reaches the terminal; the file is read or refused in one
+    line naming it."""
+    config, run = runs["healthy"]
+    data = flight_log(tmp_path / "whole.bin", run, float(config.airframe.f_max[0])).read_bytes()
+    if damage == "empty":
+        data = b""
+    elif damage == "cut":
+        data = data[: len(data) // 2 + 7]
+    elif damage == "flipped":
+        rng = np.random.default_rng(2)
+        raw = bytearray(data)
+        for i in rng.integers(0, len(raw), 300):
+            raw[i] = int(rng.integers(0, 256))
+        data = bytes(raw)
+    else:
+        data = b"ULog\x01\x12\x35" + bytes(2000)
+    path = tmp_path / "damaged.bin"
+    path.write_bytes(data)
+    capfd.readouterr()
+    try:
+        flightlog.read_raw(path)
+    except ConfigError as exc:
+        assert "damaged.bin" in str(exc) and "\n" not in str(exc)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""

@@ -30,6 +30,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import os
 from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any
@@ -140,22 +141,59 @@ def frame_name(frame_class: int, frame_type: int) -> str:
 # ---------------------------------------------------------------- reading
 
 
-def _open(path: Path) -> Any:
-    """A DFReader of the file (binary, else text by its suffix); pymavlink prints on stdout."""
+class _Quiet:
+    """pymavlink reports damage by printing (bad headers on stderr, skipped bytes on stdout):
+    both are caught, and whether anything was said is kept (the log's `damaged`)."""
+
+    def __init__(self) -> None:
+        self.text = io.StringIO()
+
+    def __enter__(self) -> _Quiet:
+        self._out = contextlib.redirect_stdout(self.text)
+        self._err = contextlib.redirect_stderr(self.text)
+        self._out.__enter__()
+        self._err.__enter__()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._err.__exit__(*exc)
+        self._out.__exit__(*exc)
+
+    @property
+    def damaged(self) -> bool:
+        return bool(self.text.getvalue().strip())
+
+
+FAST_INDEX = "PYMAVLINK_FAST_INDEX"
+
+
+def _open(path: Path, quiet: _Quiet) -> Any:
+    """A DFReader of the file (binary, else text by its suffix). Its index is built by the
+    Python indexer: the C one (dfindexer) prints damage from C, past Python's streams, onto
+    the terminal; the Python one costs 0.04 s more on a 1.5 MB log."""
     reader = DFReader.DFReader_text if path.suffix.lower() == ".log" else DFReader.DFReader_binary
+    before = os.environ.get(FAST_INDEX)
+    os.environ[FAST_INDEX] = "0"
     try:
-        with contextlib.redirect_stdout(io.StringIO()):
+        with quiet:
             return reader(str(path), zero_time_base=False)
     except Exception as exc:  # DFReader raises several types for files it cannot parse
         raise ConfigError(f"{path}: not a readable DataFlash log ({exc})") from None
+    finally:
+        if before is None:
+            del os.environ[FAST_INDEX]
+        else:
+            os.environ[FAST_INDEX] = before
 
 
-def _messages(path: Path) -> dict[str, list[dict[str, Any]]]:
-    """Every message of MESSAGES in the file, as dicts, by type, in the order logged."""
-    reader = _open(path)
+def _messages(path: Path) -> tuple[dict[str, list[dict[str, Any]]], bool]:
+    """(every message of MESSAGES in the file, as dicts, by type, in the order logged; whether
+    DFReader found damage it stepped over)."""
+    quiet = _Quiet()
+    reader = _open(path, quiet)
     found: dict[str, list[dict[str, Any]]] = {name: [] for name in MESSAGES}
     try:
-        with contextlib.redirect_stdout(io.StringIO()):
+        with quiet:
             # every message in turn, the wanted ones kept: DFReader's own type filter
             # (recv_match) seeks per message and costs more than it skips
             while True:
@@ -170,7 +208,7 @@ def _messages(path: Path) -> dict[str, list[dict[str, Any]]]:
     finally:
         with contextlib.suppress(Exception):
             reader.filehandle.close()
-    return found
+    return found, quiet.damaged
 
 
 def _columns(rows: list[dict[str, Any]], instance_field: str | None = None) -> dict:
@@ -330,7 +368,18 @@ def read_dataflash(path: Path) -> RawLog:
     """One ArduCopter DataFlash log as a RawLog (the module's docstring lists what each topic
     is made of); ConfigError for a file DFReader cannot read, or a vehicle that is not a
     multicopter."""
-    found = _messages(path)
+    found, damaged = _messages(path)
+    try:
+        return _translate(path, found, damaged)
+    except ConfigError:
+        raise
+    except (KeyError, ValueError) as exc:  # a damaged format record: fields missing or odd
+        raise ConfigError(
+            f"{path}: damaged DataFlash log (a message without its field {exc})"
+        ) from None
+
+
+def _translate(path: Path, found: dict[str, list[dict[str, Any]]], damaged: bool) -> RawLog:
     texts = [str(m.get("Message", "")) for m in found["MSG"]]
     parameters, changes = _parameters(found["PARM"])
     firmware, frame = _vehicle(path, texts, parameters)
@@ -451,6 +500,6 @@ def read_dataflash(path: Path) -> RawLog:
         "motor_channels": " ".join(f"C{n}" for n in channels),  # of motor 1, 2, ...
         "start_time": _utc_start(_columns(found["GPS"], "I"), first_us),
         "start_timestamp_us": int(first_us),
-        "truncated": False,
+        "truncated": damaged,  # DFReader stepped over damaged or cut records
     }
     return RawLog(path, topics, parameters, identity, messages)
