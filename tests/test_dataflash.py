@@ -276,3 +276,46 @@ def test_a_damaged_dataflash_log_is_one_line_or_read_and_pymavlink_prints_nothin
         assert "damaged.bin" in str(exc) and "\n" not in str(exc)
     out, err = capfd.readouterr()
     assert out == "" and err == ""
+
+
+def test_a_departed_output_is_commanded_the_mixers_demand(tmp_path, runs):
+    """From its event's onset, the command of an output switched off is the PWM the mixer
+    asked for (the outputs the simulated commands give, before the fault forced them), the
+    others untouched; the log's own outputs stay for the file and the hover model."""
+    config, run = runs["lost"]
+    path = flight_log(
+        tmp_path / "lost.bin", run, float(config.airframe.f_max[0]), (2, FAULT_AT, "off")
+    )
+    healthy = flightlog.read_raw(
+        flight_log(tmp_path / "as-asked.bin", run, float(config.airframe.f_max[0]))
+    )
+    raw = flightlog.read_raw(path)
+    commanded, events, _ = mixer.check_outputs(raw, (1, 2, 3, 4))
+    t = raw.topics[("actuator_outputs", 0)]["timestamp"] * 1e-6
+    after = t >= events[0]["onset"]
+    asked = healthy.topics[("actuator_outputs", 0)]
+    got = commanded.topics[("actuator_outputs", 0)]
+    assert np.abs(got["output[1]"][after] - asked["output[1]"][after]).max() <= 2.0  # us
+    assert np.all(raw.topics[("actuator_outputs", 0)]["output[1]"][after] == 1000.0)
+    for k in (0, 2, 3):
+        assert np.array_equal(
+            got[f"output[{k}]"], raw.topics[("actuator_outputs", 0)][f"output[{k}]"]
+        )
+
+
+def test_the_report_lists_the_outputs_and_the_autopilots_messages(tmp_path, runs):
+    """A replay without a config of an output held at 1500 us: its output event in the summary,
+    the events CSV's row and the report's table beside the autopilot's mode."""
+    from quadcap import replay, report
+
+    config, run = runs["healthy"]
+    path = flight_log(
+        tmp_path / "held.bin", run, float(config.airframe.f_max[0]), (2, FAULT_AT, "held")
+    )
+    result = replay.replay(path, None)
+    assert [e["rotor"] for e in result.summary["output_events"]] == [2]
+    out = tmp_path / "held.h5"
+    replay.write_results(result, out)
+    page = report.write_report([out], tmp_path / "held.html", [])[0].read_text()
+    assert "Outputs and the autopilot" in page and "rotor 2 output not following the mixer" in page
+    assert "mode GUIDED" in page

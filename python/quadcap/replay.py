@@ -528,7 +528,7 @@ def format_summary(summary: dict[str, Any]) -> str:
             f"  rotor {e['rotor']}: health {e['health']:.2f} from {e['onset']:.2f} s, explained "
             f"by the output of rotor {gone} leaving the mixer (not a fault of its own)"
         )
-    shown = [m for m in summary.get("autopilot_messages", []) if _worth_showing(m)]
+    shown = [m for m in summary.get("autopilot_messages", []) if worth_showing(m)]
     for m in shown:
         lines.append(f"  autopilot at {m['time']:.2f} s: {m['text']}")
     lost, landed = summary["control_lost"], summary["touchdown"]
@@ -591,7 +591,8 @@ def rotor_health_lines(summary: dict[str, Any]) -> list[str]:
 AUTOPILOT_WORDS = ("thrust loss", "imbalance", "crash", "failsafe", "hit ground", "lost", "fail")
 
 
-def _worth_showing(message: dict[str, Any]) -> bool:
+def worth_showing(message: dict[str, Any]) -> bool:
+    """Whether the summary and the report show one of the autopilot's messages."""
     text = str(message.get("text", "")).lower()
     return message.get("source") in ("ERR", "MODE") or any(w in text for w in AUTOPILOT_WORDS)
 

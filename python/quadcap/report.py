@@ -52,7 +52,7 @@ from quadcap.formats import fit as fit_format
 from quadcap.formats import hdf5
 from quadcap.formats import replay as replay_format
 from quadcap.formats import simulation as sim
-from quadcap.replay import HEIGHT_SHOWN, intervals, shortfall_lines
+from quadcap.replay import HEIGHT_SHOWN, intervals, shortfall_lines, worth_showing
 from quadcap.schema import ConfigError, reads
 
 KINDS = (sim.KIND, replay_format.KIND, epsilon_format.KIND, fit_format.KIND)
@@ -649,6 +649,37 @@ def _events_table(summary: dict[str, Any], clock: _Clock) -> str:
     return _table(header, rows, "sortable") + f"<p class='note'>{html.escape(note)}</p>"
 
 
+def _outputs_table(summary: dict[str, Any], clock: _Clock) -> str:
+    """Outputs that left the mixer, health events they explain, and the autopilot's own fault
+    and mode messages, in time order on the page's clock (docs/method.md §9.12), as the CLI
+    summary lists them; nothing where there are none (a PX4 log, a file before them)."""
+    rows = [
+        ((f"{e['onset'] - clock.offset:.2f}", e["onset"]), "quadcap", e["text"])
+        for e in summary.get("output_events", [])
+    ]
+    rows += [
+        (
+            (f"{e['onset'] - clock.offset:.2f}", e["onset"]),
+            "quadcap",
+            f"rotor {e['rotor']} health {e['health']:.2f}, explained by the output of rotor "
+            + " and ".join(map(str, e["explained_by_outputs"]))
+            + " leaving the mixer",
+        )
+        for e in summary.get("explained_events", [])
+    ]
+    rows += [
+        ((f"{m['time'] - clock.offset:.2f}", m["time"]), f"autopilot ({m['source']})", m["text"])
+        for m in summary.get("autopilot_messages", [])
+        if worth_showing(m)
+    ]
+    if not rows:
+        return ""
+    rows.sort(key=lambda r: r[0][1])
+    return "<h3>Outputs and the autopilot's messages</h3>" + _table(
+        ("time (s)", "from", "what (its own times on the log clock)"), rows, "sortable"
+    )
+
+
 def _rotor_health_table(summary: dict[str, Any]) -> str:
     """Each rotor's health over the steady flight with its interval, as the CLI summary gives
     it (docs/method.md §9.10); nothing for a file written before it."""
@@ -965,6 +996,7 @@ def _replay_page(path: Path) -> str:
         + _header(header[1:])
         + "<h2>Fault events</h2>"
         + _events_table(s, clock)
+        + _outputs_table(s, clock)
         + _rotor_health_table(s)
         + "".join(f"<p class='note'>{html.escape(n)}</p>" for n in notes)
         + "<h2>Panels</h2><p class='note'>Drag to pan, wheel to zoom the time axis (linked), "
