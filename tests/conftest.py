@@ -8,6 +8,37 @@ import pytest
 from quadcap.config import parse_config
 from quadcap.schema import packaged_config, read_yaml
 
+# The shared data sets (real flight logs) beside the repository, ../shared/data.
+SHARED_DATA = Path(__file__).resolve().parents[2] / "shared/data"
+
+
+@pytest.hookimpl(tryfirst=True)  # before `-m` selects by the markers
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Two markers that make tests `slow` (run by `-m slow`, which .ci/run runs too):
+
+    - `@pytest.mark.shared_data("rflymad-hil-motor-failure", ...)`: the test reads those files or
+      folders under SHARED_DATA, a real-data check; it is skipped with the reason when one of
+      them is absent (a clone without ../shared).
+    - `@pytest.mark.sampled(n)` on a parametrized sweep whose cases are each a process of its own:
+      the default selection runs every n-th case (the first, the n+1-th, ...), `-m slow` the
+      others, so that the default still sees each kind of case once in n.
+    """
+    seen: dict[tuple[str, str], int] = {}
+    for item in items:
+        sampled = item.get_closest_marker("sampled")
+        if sampled is not None:
+            key = (item.nodeid.split("::")[0], getattr(item, "originalname", item.name))
+            index = seen[key] = seen.get(key, -1) + 1
+            if index % sampled.args[0]:
+                item.add_marker(pytest.mark.slow)
+        names = [name for mark in item.iter_markers("shared_data") for name in mark.args]
+        if not names:
+            continue
+        item.add_marker(pytest.mark.slow)
+        missing = [name for name in names if not (SHARED_DATA / name).exists()]
+        if missing:
+            item.add_marker(pytest.mark.skip(reason=f"{SHARED_DATA / missing[0]} is absent"))
+
 
 @pytest.fixture(scope="session")
 def paper_data() -> dict:

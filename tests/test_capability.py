@@ -18,7 +18,7 @@ from quadcap.formats import replay as fmt
 from quadcap.scenario import build_spec as scenario_spec
 from quadcap.scenario import plan, simulate
 from quadcap.schema import packaged_config, read_yaml
-from realistic_log import REAL_LOG, SHARED
+from realistic_log import REAL_LOG
 from reference_replay import replay_reference
 from synthetic_log import LogPlan, write_log
 
@@ -148,12 +148,10 @@ def _healthy_figures(run, fault_time: float | None) -> tuple[int, float, float]:
     return int(ok.sum()), float(np.mean(p[ok] == 0)), float(np.mean(p[ok] >= HEALTHY_GOAL))
 
 
-@pytest.mark.slow
+@pytest.mark.shared_data("rflymad-hil-motor-failure", "px4-quadx-rotor-faults")
 def test_healthy_rows_of_the_labelled_logs_keep_capability():
     """The seven RflyMAD logs (healthy before motor 1's PWM jump) and the shared PX4 log
     (outside its events): no healthy row has P = 0, and P >= 0.5 on 99 % of them."""
-    if not RFLYMAD.is_dir() or not REAL_LOG.is_dir():
-        pytest.skip(f"needs the shared data sets in {SHARED}")
     rflymad = plan(parse_config(read_yaml(packaged_config("rflymad-hil"))))
     cases = [(RFLYMAD / name, rflymad, jump) for name, _, jump in RFLYMAD_CASES]
     cases.append((REAL_LOG, plan(parse_config(read_yaml(packaged_config("px4-quadx")))), None))

@@ -223,14 +223,12 @@ def _labels() -> dict[str, list[int]]:
     return out
 
 
-@pytest.mark.slow
+@pytest.mark.shared_data("ardupilot-sitl-motor-failure")
 def test_the_labelled_sitl_flights_name_exactly_their_motors():
     """Each of the twenty flights: output events on exactly the labelled motors, each within
     0.3 s of the log's own record of it (the first RCOU sample after its SERVOn_FUNCTION
     change; the README's 'first at 1500 or 1000' misses motor 5's hold at 1800, the RC5
     pass-through)."""
-    if not SHARED.is_dir():
-        pytest.skip(f"no labelled ArduPilot logs at {SHARED}")
     labels = _labels()
     assert len(labels) == 20
     for name, motors in labels.items():

@@ -412,6 +412,7 @@ def test_cli_unreachable_scheduler_fails_fast(write_yaml, paper_data, tmp_path, 
     assert not list(tmp_path.glob("*.h5*"))
 
 
+@pytest.mark.slow  # a cross-check of the Dask path against the local fit
 def test_fit_rho_on_a_dask_cluster_gives_the_local_fit(write_yaml, paper_data, local_cluster):
     path = write_yaml({"airframe": paper_data["airframe"]})
     args = ["fit-rho", str(path), "--samples", "40", "--seed", "3", "--steps", "4", "--json"]

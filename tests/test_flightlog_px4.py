@@ -25,8 +25,8 @@ RFLYMAD_LOGS = sorted(RFLYMAD.glob("*.ulg"))
 # Fault on motor 1 recorded at (s, log clock), from the data set's README.
 RFLYMAD_FAULT = {1: 58.059, 2: 54.307, 3: 54.416, 4: 54.371, 5: 54.125, 6: 54.511, 7: 54.617}
 RFLYMAD_CURVE = {"model": "rotor_speed", "c_t": 1.6575e-5, "a": 1197.53, "b": 238.2}
-needs_rflymad = pytest.mark.skipif(not RFLYMAD_LOGS, reason="../shared RflyMAD logs absent")
-needs_shared = pytest.mark.skipif(not SHARED_LOG.is_dir(), reason="../shared data set absent")
+needs_rflymad = pytest.mark.shared_data("rflymad-hil-motor-failure")
+needs_shared = pytest.mark.shared_data("px4-quadx-rotor-faults")
 
 
 def quad_data(duration: float = 6.0, psi: float = 0.0) -> dict:

@@ -178,6 +178,7 @@ DAMAGE: dict[str, tuple[str, Callable[[Path], None], str]] = {
 }
 
 
+@pytest.mark.sampled(5)  # 45 processes: 9 by default, each command in turn
 @pytest.mark.parametrize("command", ["plot", "report", "export"])
 @pytest.mark.parametrize("damage", list(DAMAGE))
 def test_a_damaged_results_file_is_one_line(damage, command, results_files, tmp_path):
@@ -192,6 +193,7 @@ def test_a_damaged_results_file_is_one_line(damage, command, results_files, tmp_
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.h5"]  # no figure, page or folder
 
 
+@pytest.mark.sampled(3)  # group-epsilon and text-fit by default
 @pytest.mark.parametrize(
     "kind, key", [("epsilon", "success"), ("fit", "samples/k")], ids=["epsilon", "fit"]
 )
@@ -243,6 +245,7 @@ def test_integer_series_are_read_as_numbers(results_files, tmp_path):
 TOO_LONG = "/".join(["d" * 200] * 25) + "/out"  # over PATH_MAX (4096 bytes)
 
 
+@pytest.mark.sampled(2)
 @pytest.mark.parametrize(
     "args, option",
     [

@@ -54,6 +54,7 @@ def test_certified_acai_and_random_jumps():
     np.testing.assert_array_equal(values, table.margins(cases))
 
 
+@pytest.mark.slow  # a cross-check over the hexacopter scenario's 10 s flight
 def test_scenario_exact_margin_is_the_table_value():
     from quadcap import config as qc
     from quadcap import scenario as sc

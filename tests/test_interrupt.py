@@ -5,15 +5,18 @@ machine), print "quadcap: interrupted", exit 130 and leave no file or temporary 
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 LATENCY_BOUND = 2.0  # s from the signal to the process's exit
+PROGRESS_BOUND = 120.0  # s to wait for a sign of progress (idle: about a second)
 LONG_SIM = "airframe: {preset: paper}\nsim: {duration: 2000}\nassessment: {epsilon: 0.4, N: 4}\n"
 # Each runs far longer than the start-up delay: a 2e6-trial Monte Carlo (minutes), a 2e6-step
 # simulation (about 3 s), rho_T up to N = 40 (hours), the hexacopter's facet table and its margins.
@@ -41,12 +44,43 @@ def files(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.name != "long.yaml")
 
 
+# Signs of progress of a quadcap process, read from /proc, so that a signal lands in the phase
+# it is meant for however loaded the machine is (a fixed delay lands elsewhere when it is).
+
+
+def wait_for(proc: subprocess.Popen, sign: Callable[[subprocess.Popen], bool], what: str) -> None:
+    deadline = time.monotonic() + PROGRESS_BOUND
+    while not sign(proc):
+        assert proc.poll() is None, (what, proc.communicate())
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.005)
+
+
+def handlers_in_place(proc: subprocess.Popen) -> bool:
+    """quadcap.__main__ has taken the signals over (its first lines): SIGTERM is caught, which
+    the interpreter alone never does."""
+    try:
+        status = Path(f"/proc/{proc.pid}/status").read_text()
+    except FileNotFoundError:
+        return False
+    caught = next(line for line in status.splitlines() if line.startswith("SigCgt:"))
+    return bool(int(caught.split()[1], 16) & 1 << (signal.SIGTERM - 1))
+
+
+def in_the_run(proc: subprocess.Popen) -> bool:
+    """The run's long C++ call has begun: interrupt.call's worker thread exists (start-up,
+    imports and config are over; no thread is started before)."""
+    try:
+        return len(os.listdir(f"/proc/{proc.pid}/task")) > 1
+    except FileNotFoundError:
+        return False
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 @pytest.mark.parametrize("name", list(RUNS))
 def test_a_signal_stops_the_run_at_once(name, sig, tmp_path):
     proc = start(RUNS[name], tmp_path)
-    time.sleep(1.5)  # start-up (imports, config, about 0.5 s) is over: the C++ loop runs
-    assert proc.poll() is None, proc.communicate()
+    wait_for(proc, in_the_run, "the run's C++ loop")  # start-up is over
     sent = time.perf_counter()
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=30)
@@ -59,6 +93,7 @@ def test_a_signal_stops_the_run_at_once(name, sig, tmp_path):
     assert latency < LATENCY_BOUND
 
 
+@pytest.mark.slow  # ten runs of a 1000 s flight: about 30 s
 def test_a_write_is_either_reported_or_undone(tmp_path):
     """Signals at a sweep of moments through a run and its HDF5 write: a run that reports
     "wrote" has its file in place, one that reports "interrupted" has none, and no temporary
@@ -68,22 +103,28 @@ def test_a_write_is_either_reported_or_undone(tmp_path):
     folder.mkdir()
     (folder / "long.yaml").write_text(LONG_SIM.replace("2000", "1000"))
     args = [sys.executable, "-m", "quadcap", "simulate", "long.yaml", "-o", "out.h5", "--quiet"]
+    pipes = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE}
+    # The moments count from the start of the run's C++ loop, in fractions of the run (loop and
+    # write) measured the same way: the start-up, which a loaded machine stretches most, is not
+    # in them, and the first signal lands in the loop.
+    proc = subprocess.Popen(args, cwd=folder, **pipes)
+    wait_for(proc, in_the_run, "the run's C++ loop")
     begin = time.perf_counter()
-    subprocess.run(args, cwd=folder, check=True, capture_output=True)
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
     whole = time.perf_counter() - begin
     outcomes = set()
-    for i, fraction in enumerate((0.5, 0.65, 0.75, 0.85, 0.9, 0.95, 1.0)):
+    for i, fraction in enumerate((0.0, 0.3, 0.5, 0.65, 0.75, 0.85, 0.9, 0.95, 1.0)):
         run = tmp_path / f"run{i}"
         run.mkdir()
         (run / "long.yaml").write_text(LONG_SIM.replace("2000", "1000"))
-        proc = subprocess.Popen(args, cwd=run, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        proc = subprocess.Popen(args, cwd=run, **pipes)
+        wait_for(proc, in_the_run, "the run's C++ loop")
         time.sleep(whole * fraction)
         proc.send_signal(signal.SIGINT if i % 2 else signal.SIGTERM)
         out, err = proc.communicate(timeout=60)
         left = sorted(p.name for p in run.iterdir() if p.name != "long.yaml")
-        if proc.returncode in (-signal.SIGINT, -signal.SIGTERM):  # still importing
-            assert left == [], left
-        elif proc.returncode == 0:
+        if proc.returncode == 0:
             assert b"wrote" in out and left == ["out.h5"], (out, err, left)
             outcomes.add("written")
         elif b"complete" in err:  # after the rename, before the summary was printed
@@ -96,7 +137,7 @@ def test_a_write_is_either_reported_or_undone(tmp_path):
             assert err.strip() == b"quadcap: interrupted" and b"wrote" not in out, (out, err)
             assert left == [], left
             outcomes.add("interrupted")
-    assert "interrupted" in outcomes  # the sweep did reach into the run
+    assert "interrupted" in outcomes  # the sweep did reach into the run (fraction 0 does)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
@@ -110,6 +151,10 @@ def test_a_signal_during_start_up_is_an_interruption_too(sig, tmp_path):
         folder = tmp_path / f"run{i}"
         folder.mkdir()
         proc = start(["simulate", "paper", "-o", "out.h5", "--quiet"], folder)
+        if delay >= 0.1:  # the later ones count from quadcap's taking the signals over, so
+            # that they land in its start-up however loaded the machine is
+            wait_for(proc, handlers_in_place, "quadcap's signal handlers")
+            delay -= 0.1
         time.sleep(delay)
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=30)

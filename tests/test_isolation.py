@@ -16,6 +16,7 @@ from synthetic_log import LogPlan, write_log
 SEED = 2026
 
 
+@pytest.mark.slow  # a statistical cross-check over many simulated faults
 @pytest.mark.parametrize("name", ic.AIRFRAMES)
 def test_single_fault_has_the_lowest_health_in_95_percent(name):
     """The goal: the faulty rotor has the lowest k_hat from 1 s after the fault in

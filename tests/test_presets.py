@@ -182,7 +182,7 @@ def test_preset_errors_name_the_key():
 
 def test_a_long_build_states_its_estimate_first(monkeypatch, tmp_path):
     """A facet table estimated beyond recovery.NOTICE_SECONDS is announced on stderr before it
-    is built (here the threshold is lowered so that the octocopter's N = 6 table counts)."""
+    is built (here the threshold is lowered so that the octocopter's N = 5 table counts)."""
     from quadcap import recovery
 
     monkeypatch.setattr(recovery, "NOTICE_SECONDS", 0.0)
@@ -198,13 +198,13 @@ def test_a_long_build_states_its_estimate_first(monkeypatch, tmp_path):
     path = tmp_path / "o.yaml"
     fit = "rho_fit: {family: quadratic, coefficients: [0, 0, 1]}"  # no surrogate to build
     path.write_text(
-        f"airframe: {{preset: octo}}\nassessment: {{N: 6, epsilon: 0.4, {fit}}}\n"
+        f"airframe: {{preset: octo}}\nassessment: {{N: 5, epsilon: 0.4, {fit}}}\n"
         "sim: {duration: 0.01}\n"
     )
     result = CliRunner().invoke(main, ["simulate", str(path), "-o", str(tmp_path / "o.h5")])
     assert result.exit_code == 0, result.output
     notice = next(line for line in result.stderr.splitlines() if "facet table" in line)
-    assert notice.startswith("quadcap: rho_T's facet table with N = 6: about ")
+    assert notice.startswith("quadcap: rho_T's facet table with N = 5: about ")
     assert "extrapolated from N = 1" in notice and "What N costs" in notice
     assert seen == ["built"]
     quiet = CliRunner().invoke(

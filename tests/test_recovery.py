@@ -189,12 +189,14 @@ SLOW_GUARD = [(p, n) for p in ("hexa-ppnnpn", "coaxial-y6") for n in range(4, 9)
 SLOW_GUARD += [("octo", 6), ("octo", 7)]
 
 
+@pytest.mark.sampled(3)  # all of them, with the time, in the slow test below
 @pytest.mark.parametrize("preset, steps", FAST_GUARD)
 def test_estimated_rows_are_within_2x_of_the_built_table(preset, steps):
     rows, _, _ = _guard_against_builds(preset, steps, repeats=1)
     assert 0.5 <= rows <= 2.0, rows
 
 
+@pytest.mark.slow  # a ratio of times: each pair shares its moment's load, but not always
 @pytest.mark.parametrize("preset, steps", [("hexa-pnpnpn", 8), ("octo", 4)])
 def test_estimated_time_is_within_2x_of_the_build(preset, steps):
     # The packaged scenarios' N (hexa-scenario, octo-scenario).

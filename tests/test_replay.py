@@ -429,7 +429,7 @@ def test_intervals():
 # ---------------------------------------------------------------- the shared real log
 
 
-@pytest.mark.skipif(not SHARED_LOG.is_dir(), reason="../shared data set absent")
+@pytest.mark.shared_data("px4-quadx-rotor-faults")
 def test_shared_log_runs_and_finds_events(tmp_path):
     """`quadcap replay ../shared/data/px4-quadx-rotor-faults --config px4-quadx` runs and finds
     at least one event (nothing is asserted about the log's truth)."""

@@ -352,7 +352,9 @@ def test_replay_page_of_an_older_file_leaves_the_new_cells_blank(runs, tmp_path)
     assert header["rho_hat (exact) min"] == f"{s['rho_hat_exact_min']:.4f}"
 
 
-@pytest.mark.skipif(not SHARED_LOG.is_dir() or not RFLYMAD_LOG.exists(), reason="no shared data")
+@pytest.mark.shared_data(
+    "px4-quadx-rotor-faults", "rflymad-hil-motor-failure/TestCase_1_2000000000.ulg"
+)
 @pytest.mark.parametrize("log, config", [(SHARED_LOG, "px4-quadx"), (RFLYMAD_LOG, "rflymad-hil")])
 def test_real_log_page_has_the_cli_summary_height_lost_and_detected(tmp_path, log, config):
     """The events table's height lost, where it bottomed out and detected, and the header's
@@ -701,7 +703,9 @@ def test_fleet_page_in_chromium_sorts_and_links(browser, runs, tmp_path):
     assert errors == [] and remote == []
 
 
-@pytest.mark.skipif(not SHARED_LOG.is_dir() or not RFLYMAD_LOG.exists(), reason="no shared data")
+@pytest.mark.shared_data(
+    "px4-quadx-rotor-faults", "rflymad-hil-motor-failure/TestCase_1_2000000000.ulg"
+)
 @pytest.mark.parametrize(
     "log, config, panels, saturation",
     [

@@ -57,8 +57,11 @@ def merged(base: Any, over: Any) -> Any:
 
 
 def dump(data: Any) -> str:
-    """Compact YAML (flow style), so that a 200,000-item list stays under the 1 MiB limit."""
-    return yaml.safe_dump(data, sort_keys=False, default_flow_style=True, width=120)
+    """Compact YAML (flow style), so that a 200,000-item list stays under the 1 MiB limit. With
+    libyaml's emitter where PyYAML has it (the same text; the cases are built as the module is
+    collected, and the pure-Python emitter took 9 of collection's 18 CPU seconds)."""
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+    return yaml.dump(data, Dumper=dumper, sort_keys=False, default_flow_style=True, width=120)
 
 
 def paper_yaml(**sections: Any) -> str:
@@ -752,7 +755,16 @@ def outcomes(request, servers, tmp_path_factory) -> dict[str, Future[Outcome]]:
     pool.shutdown(wait=True, cancel_futures=True)
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def _param(case: Case) -> Any:
+    """The Dask cases are slow: their wall-clock bound (a 3 s timeout plus Dask's import) is one
+    a loaded machine exceeds."""
+    return pytest.param(
+        case, id=case.id, marks=pytest.mark.slow if case.bound == DASK_BOUND else ()
+    )
+
+
+@pytest.mark.sampled(4)
+@pytest.mark.parametrize("case", [_param(c) for c in CASES])
 def test_refused_cleanly(case: Case, outcomes: dict[str, Future[Outcome]]) -> None:
     if case.skip:
         pytest.skip(case.skip)
@@ -1017,6 +1029,7 @@ def test_a_concurrent_run_never_replaces_the_file_without_force(tmp_path):
 FSIZE = 8_000  # bytes: every results file of these runs is larger
 
 
+@pytest.mark.sampled(2)
 @pytest.mark.parametrize(
     "args, output",
     [
@@ -1034,6 +1047,7 @@ def test_a_file_size_limit_is_one_line(args, output, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.sampled(2)
 @pytest.mark.parametrize("workers", [None, "1", "2"], ids=["one-log", "3-logs-1", "3-logs-2"])
 def test_a_file_size_limit_in_replay(workers, flight_log, tmp_path):
     ulg, _ = flight_log
@@ -1053,17 +1067,21 @@ def test_a_file_size_limit_in_replay(workers, flight_log, tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["events.csv", "rotor-health.csv"]  # errors
 
 
-@pytest.mark.parametrize("log", ["synthetic-ulg", "px4-export"])
+@pytest.mark.parametrize(
+    "log",
+    [
+        "synthetic-ulg",
+        pytest.param("px4-export", marks=pytest.mark.shared_data("px4-quadx-rotor-faults")),
+    ],
+)
 def test_no_byte_can_be_written_in_replay(log, flight_log, tmp_path):
     """A file-size limit of one byte: not even HDF5's superblock reaches the file, and HDF5
     reads back space it allocated for the string labels. It was handed the reader's stale
     buffer, and freed the garbage in it (SIGSEGV in the real ulog2csv export's replay)."""
     if log == "synthetic-ulg":
         args = [str(flight_log[0]), "--config", str(flight_log[0].parent / "px.yaml")]
-    elif REAL_LOG.is_dir():
-        args = [str(REAL_LOG), "--config", "px4-quadx"]
     else:
-        pytest.skip(f"no {REAL_LOG}")
+        args = [str(REAL_LOG), "--config", "px4-quadx"]
     proc = quadcap(["replay", *args, "-o", "r.h5"], tmp_path, preexec_fn=limited(fsize=1))
     one_line(proc, 1, "r.h5: File too large")
     assert list(tmp_path.iterdir()) == []
@@ -1108,7 +1126,12 @@ MEMORY = 1_500_000_000  # bytes of address space (the interpreter and libraries 
 @pytest.mark.parametrize(
     "args, code, expect",
     [
-        (["fit-rho", "octo-scenario", "--steps", "8", "--allow-large", "--quiet"], 1, "memory"),
+        pytest.param(  # the octocopter's table fills 1.5 GB first: 10-20 s
+            ["fit-rho", "octo-scenario", "--steps", "8", "--allow-large", "--quiet"],
+            1,
+            "memory",
+            marks=pytest.mark.slow,
+        ),
         (["epsilon", "--trials", "10000000", "--rho", "0.5", "--quiet"], 2, "--trials"),
     ],
     ids=["fit-rho-bad-alloc", "epsilon-trials"],
@@ -1121,6 +1144,7 @@ def test_a_memory_limit_is_one_line(args, code, expect, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.sampled(4)  # 250 MB by default
 @pytest.mark.parametrize("megabytes", [250, 300, 400, 500])
 def test_blas_under_a_memory_limit_completes_or_is_one_line(megabytes, tmp_path):
     """The hexacopter's fit under a few hundred MB of address space: OpenBLAS's thread pool
@@ -1316,6 +1340,7 @@ def damaged_csv(source: Path, folder: Path, how: str) -> Path:
     return log
 
 
+@pytest.mark.sampled(2)
 @pytest.mark.parametrize(
     "how, expect",
     [
@@ -1346,6 +1371,7 @@ def test_a_damaged_log_is_one_line(how, expect, flight_log, tmp_path):
         ("header", "not a readable ULog file"),
     ],
 )
+@pytest.mark.shared_data("rflymad-hil-motor-failure/TestCase_1_2000000000.ulg")
 def test_a_damaged_ulog_is_one_line_and_no_warning(how, expect, tmp_path, monkeypatch):
     """A parameter whose type field is damaged (a float read as text or bytes: a traceback from
     float()), and a file pyulog cannot parse (it left its handle open: a ResourceWarning with
@@ -1410,11 +1436,10 @@ def test_acai_of_16_rotors_needs_no_surrogate(tmp_path):
 RFLYMAD_LOG = RFLYMAD / "TestCase_1_2000000000.ulg"
 
 
+@pytest.mark.shared_data("rflymad-hil-motor-failure/TestCase_1_2000000000.ulg")
 def test_a_log_start_beyond_any_date_is_no_date(tmp_path):
     """A ULog header whose start timestamp is 2^64 - 1 us: the UTC start (GPS time less the
     boot time since the start) lies beyond datetime's years, a ValueError traceback."""
-    if not RFLYMAD_LOG.is_file():
-        pytest.skip(f"no {RFLYMAD_LOG}")
     data = bytearray(RFLYMAD_LOG.read_bytes())  # with GPS: vehicle_gps_position.time_utc_usec
     data[8:16] = (2**64 - 1).to_bytes(8, "little")  # the header's timestamp field
     (tmp_path / "l.ulg").write_bytes(bytes(data))
@@ -1526,6 +1551,7 @@ DAMAGE = {
 }
 
 
+@pytest.mark.sampled(3)
 @pytest.mark.parametrize("damage", list(DAMAGE))
 def test_plot_refuses_a_damaged_results_file(damage, results_files, tmp_path):
     kind, edit = DAMAGE[damage]

@@ -19,8 +19,8 @@ from quadcap.cli import main
 from quadcap.scenario import plan
 from quadcap.schema import packaged_config
 
-needs_real = pytest.mark.skipif(not rl.REAL_LOG.is_dir(), reason="../shared data set absent")
-needs_rflymad = pytest.mark.skipif(not lm.RFLYMAD.is_dir(), reason="../shared data set absent")
+needs_real = pytest.mark.shared_data("px4-quadx-rotor-faults")
+needs_rflymad = pytest.mark.shared_data("rflymad-hil-motor-failure")
 
 WHOLE = {  # case name -> (rotor, true health): a damaged prop from the start of the flight
     "whole-0.85-r1": (1, 0.85),

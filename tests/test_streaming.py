@@ -155,6 +155,7 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 """
 
 
+@pytest.mark.slow  # 1,500 s of flight in two processes
 def test_memory_does_not_grow_with_the_duration(tmp_path):
     """300 s and 1,200 s of the paper quadrotor: held in memory, the longer run would need
     about 350 MB more (0.39 kB a step); streamed, its peak is within a quarter of that."""

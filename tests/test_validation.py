@@ -12,8 +12,8 @@ from quadcap import load_config, parse_config, replay
 from quadcap.schema import packaged_config
 
 ESTIMATES = ("smoothed", "causal")
-needs_real = pytest.mark.skipif(not rl.REAL_LOG.is_dir(), reason="../shared data set absent")
-needs_rflymad = pytest.mark.skipif(not lm.RFLYMAD.is_dir(), reason="../shared data set absent")
+needs_real = pytest.mark.shared_data("px4-quadx-rotor-faults")
+needs_rflymad = pytest.mark.shared_data("rflymad-hil-motor-failure")
 
 
 def _rows(path, config, faults, true_k=None) -> dict[str, dict]:

@@ -17,7 +17,7 @@ from quadcap.cli import main
 from quadcap.scenario import simulate
 from quadcap.schema import packaged_config, read_yaml
 
-DATA = Path("/work/shared/data")
+DATA = Path(__file__).resolve().parents[2] / "shared/data"
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +110,7 @@ def test_an_unknown_airframe_is_one_line():
         vehicle.px4_geometry(raw, 5)
 
 
-@pytest.mark.slow
+@pytest.mark.shared_data("rflymad-hil-motor-failure", "px4-quadx-rotor-faults")
 def test_shared_logs_without_config(tmp_path):
     """The RflyMAD logs and the shared PX4 log replayed without a config: the same rotors as
     with the packaged configs, onsets within 0.1 s; the shared CSV with the wrong config warns."""
@@ -118,8 +118,6 @@ def test_shared_logs_without_config(tmp_path):
 
     rfly = sorted((DATA / "rflymad-hil-motor-failure").glob("*.ulg"))
     shared = DATA / "px4-quadx-rotor-faults"
-    if not rfly or not shared.is_dir():
-        pytest.skip(f"{DATA}: the shared data sets are not here")
     cases = [(p, "rflymad-hil") for p in rfly[:2]] + [(shared, "px4-quadx")]
     for path, name in cases:
         given = replay.replay(path, config.named_config(name)).summary["events"]
