@@ -49,6 +49,9 @@ BATTERY = "battery_status"
 STATUS = "vehicle_status"  # nav_state (flight mode), arming_state
 MOTOR_LIMITS = "multirotor_motor_limits"  # saturation_status bits
 GPS = "vehicle_gps_position"  # time_utc_usec: the log's date
+# The rate controller's demands, for the output check (quadcap.mixer): normalised roll, pitch,
+# yaw and thrust (PX4 <= 1.13), or torque and thrust set-points (PX4 >= 1.14).
+DEMAND_TOPICS = ("actuator_controls_0", "vehicle_torque_setpoint", "vehicle_thrust_setpoint")
 ACCELEROMETER = "sensor_combined"  # accelerometer_m_s2, body FRD (also a rate topic)
 # Optional topics: without them the matching FlightLog arrays are NaN.
 EXTRA_TOPICS = (
@@ -60,6 +63,7 @@ EXTRA_TOPICS = (
     STATUS,
     MOTOR_LIMITS,
     GPS,
+    *DEMAND_TOPICS,
 )
 TOPICS = (ATTITUDE, POSITION, LAND, *RATE_TOPICS, *COMMAND_TOPICS, *EXTRA_TOPICS)
 RATE_FIELDS = {"vehicle_angular_velocity": "xyz", "sensor_combined": "gyro_rad"}

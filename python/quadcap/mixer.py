@@ -33,6 +33,19 @@ correction of the throttle, and is removed first), and never below the share of 
 microsecond of PWM (the outputs' resolution). On the twenty ArduPilot SITL flights of the
 labelled data set the healthy scatter is 0.0006-0.0009 of full thrust, its largest healthy
 excursion 4.3 to 5.7 times that (method.md §9.12 has the table).
+
+PX4 logs its rate controller's demands too: `actuator_controls_0` (roll, pitch, yaw, thrust,
+PX4 <= 1.13) or `vehicle_torque_setpoint` and `vehicle_thrust_setpoint` (thrust -z, PX4 >= 1.14).
+Its multicopter mixer gives output i the thrust share
+    T_i = thrust t_i + roll r_i + pitch p_i + yaw y_i
+with the factors the pseudo-inverse of the geometry's effectiveness, the roll and pitch columns
+divided by the largest length of a rotor's (r_i, p_i), yaw and thrust each by its largest
+magnitude (px4_factors; a quad X gets PX4's table, +-0.707, +-1, 1), linear while every T_i is
+inside [0, 1] (outside it the mixer cuts thrust, then roll and pitch, then yaw). PX4 <= 1.13
+outputs PWM = PWM_min + (PWM_max - PWM_min) u with (1 - THR_MDL_FAC) u + THR_MDL_FAC u^2 = T_i;
+PX4 >= 1.14 logs T_i itself (`actuator_motors`, its output driver applies THR_MDL_FAC). The
+check (departures, output_events) is the same rule for both autopilots; PX4 has no reassigned
+phase (it does not log an output taken from the mixer).
 """
 
 from __future__ import annotations
@@ -42,8 +55,15 @@ from typing import Any
 
 import numpy as np
 
+from quadcap.config import COMMAND_TOPICS, Config, LogSettings
 from quadcap.dataflash import MOTOR_FUNCTION, frame_rotors
-from quadcap.flightlog import RawLog, flight_window
+from quadcap.flightlog import (
+    COMMAND_FIELDS,
+    RawLog,
+    _first_present,
+    _pwm_limits,
+    flight_window,
+)
 from quadcap.schema import ConfigError
 
 Z_AWAY = 8.0  # the residual's robust scatter times this is the threshold of "away"
@@ -74,8 +94,11 @@ class Allocation:
     at_limit: np.ndarray  # n x m output at the mixer's own floor or ceiling
     below_floor: np.ndarray  # n x m output below the mixer's floor (spin_min's PWM)
     resolution: float  # the share of one us of PWM at hover, for the threshold's floor
-    curve: tuple[float, float, float, float, float]  # expo, spin_min, spin_max, PWM min, max
-    battery: np.ndarray  # n BatVolt, ArduCopter's voltage scaling of the curve
+    # expo, spin_min, spin_max, PWM min, max (per output where PX4's limits differ)
+    curve: tuple[float, float, float, float | np.ndarray, float | np.ndarray]
+    battery: np.ndarray  # n BatVolt, ArduCopter's voltage scaling of the curve (PX4: 1)
+    topic: str = "actuator_outputs"  # the outputs' topic and field (PX4 >= 1.14: actuator_motors)
+    field: str = "output"
 
     def output_of(self, share: np.ndarray) -> np.ndarray:
         """The PWM (us) that gives thrust `share` (n x m, clipped to [0, 1]) by the curve."""
@@ -148,6 +171,119 @@ def ardupilot_allocation(raw: RawLog, rotors: list[tuple[float, int]]) -> Alloca
         resolution=float(resolution),
         curve=(float(expo), float(spin_min), float(spin_max), float(lo), float(hi)),
         battery=volt,
+    )
+
+
+# ---------------------------------------------------------------- PX4
+
+SAME_CYCLE = 0.001  # s: a demand logged this shortly before an output is the one it mixed
+PX4_THR_MDL_FAC = 0.0  # PX4's default thrust model factor, where the log has no parameters
+
+
+def px4_factors(rotors: list[tuple[float, float, int, float]]) -> np.ndarray:
+    """m x 4 thrust, roll, pitch and yaw factors of PX4's multicopter mixer for rotors (angle
+    deg from body x towards y, arm m, spin, k_mu m): the pseudo-inverse of the effectiveness
+    [1, -arm sin, arm cos, spin k_mu], roll and pitch divided by the largest length of a
+    rotor's (roll, pitch) pair, thrust and yaw each by its largest magnitude."""
+    angle = np.radians([r[0] for r in rotors])
+    arm = np.array([r[1] for r in rotors], dtype=float)
+    yaw = np.array([r[2] * r[3] for r in rotors], dtype=float)
+    effectiveness = np.vstack(
+        [np.ones(len(rotors)), -arm * np.sin(angle), arm * np.cos(angle), yaw]
+    )
+    if not np.all(np.isfinite(effectiveness)) or np.linalg.matrix_rank(effectiveness) < 4:
+        raise ConfigError(f"airframe: its {len(rotors)} rotors cannot make roll, pitch and yaw")
+    mix = np.linalg.pinv(effectiveness)
+    rp = np.hypot(mix[:, 1], mix[:, 2]).max()
+    scale = [np.abs(mix[:, 0]).max(), rp, rp, np.abs(mix[:, 3]).max()]
+    return mix / np.array(scale)
+
+
+def _demand_on(t: np.ndarray, columns: dict[str, np.ndarray], name: str) -> np.ndarray:
+    """A demand at the output times `t`: the sample the mixer used where the log kept it (the
+    last one at most SAME_CYCLE before), else interpolated between the logged ones (a logger
+    that samples the loop more slowly than it runs)."""
+    order = np.argsort(columns["timestamp"], kind="stable")
+    tc, values = columns["timestamp"][order] * 1e-6, np.asarray(columns[name], float)[order]
+    k = np.searchsorted(tc, t, side="right") - 1
+    held = values[np.clip(k, 0, len(tc) - 1)]
+    same = (k >= 0) & (t - tc[np.clip(k, 0, len(tc) - 1)] <= SAME_CYCLE)
+    return np.where(same, held, np.interp(t, tc, values))
+
+
+def px4_demands(raw: RawLog, t: np.ndarray) -> tuple[np.ndarray, str] | None:
+    """(n x 4 thrust, roll, pitch, yaw demands at the output times `t`, their topics), or None
+    where the log has neither PX4's actuator_controls_0 nor its torque and thrust set-points."""
+    controls = raw.topics.get(("actuator_controls_0", 0))
+    names = [f"control[{k}]" for k in (3, 0, 1, 2)]
+    if controls is not None and all(n in controls for n in names):
+        return np.column_stack([_demand_on(t, controls, n) for n in names]), "actuator_controls_0"
+    torque = raw.topics.get(("vehicle_torque_setpoint", 0))
+    thrust = raw.topics.get(("vehicle_thrust_setpoint", 0))
+    axes = [f"xyz[{k}]" for k in range(3)]
+    if torque is None or thrust is None or any(a not in torque for a in axes):
+        return None
+    if "xyz[2]" not in thrust:
+        return None
+    columns = [-_demand_on(t, thrust, "xyz[2]"), *(_demand_on(t, torque, a) for a in axes)]
+    return np.column_stack(columns), "vehicle_torque_setpoint, vehicle_thrust_setpoint"
+
+
+def px4_allocation(
+    raw: RawLog, rotors: list[tuple[float, float, int, float]], settings: LogSettings
+) -> tuple[Allocation, str] | None:
+    """(the Allocation of a PX4 log, the demands' topics), outputs in motor-output order with
+    `rotors` (angle, arm, spin, k_mu) the rotor each drives; None without PX4's demands."""
+    topic = _first_present(raw, settings.commands, COMMAND_TOPICS, "motor command")
+    field, m = COMMAND_FIELDS[topic], len(rotors)
+    outputs = raw.topics[(topic, 0)]
+    missing = [k for k in range(m) if f"{field}[{k}]" not in outputs]
+    if missing:
+        raise ConfigError(f"{raw.path}: {topic} has no {field}[{missing[0]}] ({m} motors)")
+    t = outputs["timestamp"] * 1e-6
+    out = np.column_stack([np.asarray(outputs[f"{field}[{k}]"], float) for k in range(m)])
+    found = px4_demands(raw, t)
+    if found is None:
+        return None
+    demands, source = found
+    factors = px4_factors(rotors)
+    attitude = demands[:, 1:] @ factors[:, 1:].T
+    demand = demands[:, :1] * factors[:, 0] + attitude
+    lo: float | np.ndarray
+    hi: float | np.ndarray
+    if topic == "actuator_motors":  # the allocation's own output, before the thrust model
+        fac, lo, hi, unit = 0.0, 0.0, 1.0, float(np.finfo(np.float32).eps)
+        share = out
+        below = ~(out >= -unit)  # NaN: disarmed
+    else:
+        fac = float(raw.parameters.get("THR_MDL_FAC", PX4_THR_MDL_FAC))
+        lo_, hi_, _ = _pwm_limits(raw, settings, m)
+        lo, hi = (float(lo_[0]), float(hi_[0])) if np.ptp(lo_) == np.ptp(hi_) == 0 else (lo_, hi_)
+        u = (out - lo_) / (hi_ - lo_)
+        share = (1.0 - fac) * u + fac * u**2
+        unit = 1.0
+        below = out < lo_ - unit
+    lo_arr, hi_arr = np.broadcast_to(lo, (m,)), np.broadcast_to(hi, (m,))
+    at_limit = (np.abs(out - lo_arr) <= unit) | (np.abs(out - hi_arr) <= unit)
+    # the share of one unit of output at half throttle (PWM: 1 us; normalised: float32's)
+    resolution = float(np.max(unit / (hi_arr - lo_arr)))
+    return (
+        Allocation(
+            time=t,
+            output=out,
+            share=share,
+            demand=demand,
+            attitude=attitude,
+            linear=np.all((demand > 0.0) & (demand < 1.0), axis=1),
+            at_limit=at_limit,
+            below_floor=below,
+            resolution=resolution,
+            curve=(fac, 0.0, 1.0, lo, hi),
+            battery=np.ones(len(t)),
+            topic=topic,
+            field=field,
+        ),
+        source,
     )
 
 
@@ -300,38 +436,57 @@ def output_events(
     return events, check
 
 
-def check_outputs(raw: RawLog, motors: tuple[int, ...]) -> tuple[RawLog, list, dict[str, Any]]:
-    """(the log with each departed output replaced, from its event's onset, by the PWM the
+def check_outputs(
+    raw: RawLog,
+    motors: tuple[int, ...],
+    config: Config | None = None,
+) -> tuple[RawLog, list, dict[str, Any]]:
+    """(the log with each departed output replaced, from its event's onset, by the output the
     mixer asked for; the output events, rotors by `motors` (log.motors: the rotor of motor
     output k); what the check used). A departed motor's command is then what the autopilot
     asked of it, and its health what it delivered of that: 0 for a motor switched off, what
     the held value gives of the demand for a held one (clipped at 1 where the hold is above
     the demand: the health model has no word for more than asked), and the capability
-    follows.
-    Logs without the autopilot's demands (PX4's are not compared yet) pass unchanged."""
+    follows. ArduCopter's geometry comes from its log (FRAME_CLASS, FRAME_TYPE); PX4's from
+    `config` (its airframe's rotors, driven as `motors` says, and its log section: the
+    outputs' topic and PWM limits). Logs without the autopilot's demands pass unchanged."""
     none = {"source": None}
-    if raw.identity.get("autopilot") != "ardupilot":
-        return raw, [], {**none, "why": "the check reads ArduCopter's mixer only"}
-    p = raw.parameters
-    rotors = frame_rotors(int(p["FRAME_CLASS"]), int(p.get("FRAME_TYPE", 1)), f"{raw.path}: ")
-    alloc = ardupilot_allocation(raw, rotors)
-    if alloc is None:
-        return raw, [], {**none, "why": "the log has no RATE, CTUN or MOTB messages"}
-    first, last = flight_window(raw)
-    flying = (alloc.time >= first) & (alloc.time <= last)
-    events, check = output_events(alloc, flying, reassigned(raw, first))
+    autopilot = raw.identity.get("autopilot")
+    if autopilot == "ardupilot":
+        p = raw.parameters
+        frame = frame_rotors(int(p["FRAME_CLASS"]), int(p.get("FRAME_TYPE", 1)), f"{raw.path}: ")
+        alloc = ardupilot_allocation(raw, frame)
+        if alloc is None:
+            return raw, [], {**none, "why": "the log has no RATE, CTUN or MOTB messages"}
+        first, last = flight_window(raw)
+        flying = (alloc.time >= first) & (alloc.time <= last)
+        events, check = output_events(alloc, flying, reassigned(raw, first))
+    else:
+        if config is None:
+            return raw, [], {**none, "why": "PX4's mixer needs the airframe's geometry"}
+        rotors = [config.airframe.rotors[r - 1] for r in motors]
+        geometry = [(r.angle, r.arm, r.spin, r.k_mu) for r in rotors]
+        found = px4_allocation(raw, geometry, config.log)
+        if found is None:
+            why = "the log has no actuator_controls_0 nor vehicle_torque_setpoint and thrust"
+            return raw, [], {**none, "why": why}
+        alloc, source = found
+        first, last = flight_window(raw)
+        flying = (alloc.time >= first) & (alloc.time <= last)
+        events, check = output_events(alloc, flying, autopilot="PX4")
+        check["source"] = f"PX4's mixer on its logged {source}"
     if not events:
         return raw, [], check
-    outputs = dict(raw.topics[("actuator_outputs", 0)])
+    outputs = dict(raw.topics[(alloc.topic, 0)])
     demanded = alloc.output_of(check["gain"] * alloc.demand)
     for e in events:
         k = e["rotor"] - 1
-        name = f"output[{k}]"
-        values = outputs[name].copy()
+        name = f"{alloc.field}[{k}]"
+        values = np.array(outputs[name], dtype=float)
         after = alloc.time >= e["onset"]
         values[after] = demanded[after, k]
         outputs[name] = values
         e["rotor"] = motors[k]
         e["text"] = e["text"].replace(f"rotor {k + 1} ", f"rotor {motors[k]} ", 1)
-    topics = {**raw.topics, ("actuator_outputs", 0): outputs}
+    topics = {**raw.topics, (alloc.topic, 0): outputs}
     return replace(raw, topics=topics), events, check

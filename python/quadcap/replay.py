@@ -305,7 +305,7 @@ def replay(
     else:
         p = plan(found.config if found is not None else config)  # type: ignore[arg-type]
     settings = replace(p.config.log, start=start, end=end)
-    commanded, outputs, check = mixer.check_outputs(raw, settings.motors)
+    commanded, outputs, check = mixer.check_outputs(raw, settings.motors, p.config)
     flight = flightlog.align(commanded, settings, p.config.airframe.f_max)
     if outputs:  # the file keeps the logged commands beside the thrust the mixer asked for
         logged = flightlog.align(raw, settings, p.config.airframe.f_max)

@@ -58,6 +58,10 @@ class LogPlan:
     parameters: bool = True  # log PWM_MAIN_MIN/MAX and THR_MDL_FAC
     seed: int = 0
     motors: tuple[int, ...] | None = None  # the rotor of each motor output (None: 1, 2, ...)
+    # m x 4 thrust, roll, pitch, yaw factors of PX4's mixer for the motor outputs
+    # (quadcap.mixer.px4_factors): log the demands it allocates to the logged outputs
+    # (actuator_controls_0 beside actuator_outputs, set-points beside actuator_motors)
+    allocation: np.ndarray | None = None
 
 
 def quaternion_from_euler(angles: np.ndarray) -> np.ndarray:
@@ -267,6 +271,9 @@ def topics_from_flight(
             },
         )
 
+    if plan.allocation is not None:
+        topics.update(_demands(plan, plan.allocation, t, out[:, :m], us(t)))
+
     # vehicle_land_detected: landed on the ground, airborne from take-off (sim time 0)
     t = np.arange(-ground, t_end, 1.0 / plan.rates["vehicle_land_detected"])
     landed = (t < 0).astype(np.uint8)
@@ -280,6 +287,50 @@ def topics_from_flight(
         {"timestamp": us(t), "ground_contact": landed, "maybe_landed": landed, "landed": landed},
     )
     return topics
+
+
+def _demands(
+    plan: LogPlan, allocation: np.ndarray, t: np.ndarray, out: np.ndarray, stamp: np.ndarray
+) -> dict[tuple[str, int], Topic]:
+    """The rate controller's demands that PX4's mixer (`allocation`) allocates to the
+    logged outputs `out` at times t: each output's thrust share (PWM through THR_MDL_FAC's
+    model, or the normalised actuator_motors itself) through the allocation's inverse (least
+    squares beyond four motors), logged 50 us before the outputs they gave (the same loop)."""
+    if plan.commands == "actuator_outputs":
+        lo, hi = plan.pwm
+        u = np.clip((out - lo) / (hi - lo), 0.0, 1.0)
+        share = (1.0 - plan.fac) * u + plan.fac * u**2
+    else:
+        share = np.nan_to_num(out)
+    demands = np.linalg.lstsq(allocation, share.T, rcond=None)[0].T  # thrust, r, p, y
+    demands[t < 0] = 0.0
+    stamp = stamp - 50
+    if plan.commands == "actuator_outputs":
+        control = np.zeros((len(t), 8))
+        control[:, [3, 0, 1, 2]] = demands
+        return {
+            ("actuator_controls_0", 0): (
+                [
+                    ("uint64_t", "timestamp"),
+                    ("uint64_t", "timestamp_sample"),
+                    ("float[8]", "control"),
+                ],
+                {"timestamp": stamp, "timestamp_sample": stamp, "control": control},
+            )
+        }
+    fields = [("uint64_t", "timestamp"), ("uint64_t", "timestamp_sample"), ("float[3]", "xyz")]
+    thrust = np.zeros((len(t), 3))
+    thrust[:, 2] = -demands[:, 0]
+    return {
+        ("vehicle_torque_setpoint", 0): (
+            fields,
+            {"timestamp": stamp, "timestamp_sample": stamp, "xyz": demands[:, 1:]},
+        ),
+        ("vehicle_thrust_setpoint", 0): (
+            fields,
+            {"timestamp": stamp, "timestamp_sample": stamp, "xyz": thrust},
+        ),
+    }
 
 
 # ---------------------------------------------------------------- the ULog format
