@@ -221,7 +221,7 @@ def test_replay_of_many_logs_stops_and_leaves_nothing(tmp_path):
     begin = time.perf_counter()
     subprocess.run(args, cwd=tmp_path, check=True, capture_output=True)
     whole = time.perf_counter() - begin
-    assert len(list(out.iterdir())) == 25  # 24 results and the events table
+    assert len(list(out.iterdir())) == 26  # 24 results, the events and rotor-health tables
     for sig, group in ((signal.SIGTERM, False), (signal.SIGINT, True)):
         shutil.rmtree(out)
         out.mkdir()
