@@ -351,16 +351,18 @@ def test_height_lost_follows_a_fall_past_the_end_of_its_fault():
 
 
 def test_a_spin_beyond_the_yaw_rate_limit_is_a_loss_of_control():
-    """A yaw rate past rule.yaw_rate_limit (200 deg/s) is a spinning stretch; 190 deg/s, a
-    fast but commanded turn, is not."""
+    """A yaw rate past rule.yaw_rate_limit (200 deg/s) for 2 s is a spinning stretch; 190
+    deg/s, a fast but commanded turn, is not, nor a two-sample spike of 1100 deg/s."""
     time, x, f = hover_flight(20.0)
     x[(time >= 4) & (time < 6), 6] = np.radians(190.0)
     spin = (time >= 10) & (time < 12)
     x[spin, 6] = np.radians(210.0)
+    x[[700, 701], 6] = np.radians(-1100.0)  # a gyro's spike at 14 s, as at a touch-down
     stretches = diagnosis.outside_hover_model(time, x, f, MASS, G, RULE)
-    assert [(s.reason, time[s.start], time[s.stop - 1]) for s in stretches] == [
-        (diagnosis.SPINNING, time[spin][0], time[spin][-1])
-    ]
+    assert [s.reason for s in stretches] == [diagnosis.SPINNING]
+    # the 0.5 s average blurs the edges by at most its half-width
+    edges = time[stretches[0].start], time[stretches[0].stop - 1]
+    assert abs(edges[0] - 10.0) <= RULE.window / 2 and abs(edges[1] - 12.0) <= RULE.window / 2
 
 
 def test_a_health_event_is_explained_by_a_departed_output_only_when_its_loss_fits():

@@ -81,8 +81,9 @@ def outside_hover_model(
     """The stretches where the hover model does not hold, in time order: on the ground (the
     upward force exceeds the commanded thrust by `rule.ground_force` of the weight: the ground
     carries the vehicle), attitude beyond `rule.attitude_limit` (tumbling), a yaw rate beyond
-    `rule.yaw_rate_limit` (spinning: more than either autopilot commands, the vehicle has lost
-    yaw control, and the hover model's yaw moment misses the spin's drag), free fall
+    `rule.yaw_rate_limit` over `rule.window` (spinning: more than either autopilot commands,
+    the vehicle has lost yaw control, and the hover model's yaw moment misses the spin's
+    drag), free fall
     (vertical acceleration below -`rule.free_fall` g, with the force short of the commanded
     thrust by `rule.ground_force` of the weight: an autopilot that cuts the thrust to brake a
     climb falls as it asks and is not out of control), or near the ground (where ground effect
@@ -101,7 +102,11 @@ def outside_hover_model(
     # falling, and by more than the commands explain (the mirror of the ground test)
     falling = (a < -rule.free_fall * gravity) & (excess < -rule.ground_force)
     reasons[falling] = FREE_FALL  # to the attitude
-    reasons[np.abs(x[:, 6]) > np.radians(rule.yaw_rate_limit)] = SPINNING
+    # a spin is sustained: the yaw rate averaged over rule.window (a gyro's spike at a
+    # touch-down, one or two samples, is no spin)
+    dt = float(np.median(np.diff(time))) if len(time) > 1 else 1.0
+    spin = _moving_mean(np.abs(x[:, 6]), int(round(rule.window / dt)))
+    reasons[spin > np.radians(rule.yaw_rate_limit)] = SPINNING
     reasons[(np.abs(x[:, 0]) > limit) | (np.abs(x[:, 1]) > limit)] = ATTITUDE
     free = reasons == ""
     for a0, b0 in runs(reasons == GROUND):
