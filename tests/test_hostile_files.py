@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -46,7 +47,8 @@ def one_line(proc: subprocess.CompletedProcess, expect: str, code: int = 2) -> s
     assert "Traceback" not in proc.stderr and "Warning" not in proc.stderr, proc.stderr[-2000:]
     assert proc.returncode == code, (proc.returncode, proc.stderr[-2000:])
     assert len(lines) == 1 and lines[0].startswith("quadcap: error: "), proc.stderr[-2000:]
-    assert expect in lines[0] and len(lines[0]) <= MAX_LINE, lines[0]
+    # pytest-xdist's worker folder (popen-gwN/) in a temporary path is not the message's length
+    assert expect in lines[0] and len(re.sub(r"popen-gw\d+/", "", lines[0])) <= MAX_LINE, lines[0]
     return lines[0]
 
 

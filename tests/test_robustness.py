@@ -15,6 +15,7 @@ import copy
 import http.server
 import json
 import os
+import re
 import resource
 import shutil
 import signal
@@ -775,7 +776,7 @@ def test_refused_cleanly(case: Case, outcomes: dict[str, Future[Outcome]]) -> No
     assert len(lines) == 1, o.stderr[-2000:]
     assert lines[0].startswith("quadcap: error: "), lines[0]
     assert case.expect in lines[0], lines[0]
-    assert len(lines[0]) <= MAX_LINE, lines[0][:MAX_LINE]
+    assert len(re.sub(r"popen-gw\d+/", "", lines[0])) <= MAX_LINE, lines[0][:MAX_LINE]
     assert o.stdout == "", o.stdout[-500:]
     assert o.after == o.before, sorted(o.after ^ o.before)
     assert o.seconds < case.bound, o.seconds
@@ -948,7 +949,8 @@ def one_line(proc: subprocess.CompletedProcess, code: int, expect: str) -> str:
     assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr, proc.stderr
     assert proc.returncode == code, (proc.returncode, proc.stderr[-2000:])
     assert len(lines) == 1 and lines[0].startswith("quadcap: error: "), proc.stderr[-2000:]
-    assert expect in lines[0] and len(lines[0]) <= MAX_LINE, lines[0]
+    # pytest-xdist's worker folder (popen-gwN/) in a temporary path is not the message's length
+    assert expect in lines[0] and len(re.sub(r"popen-gw\d+/", "", lines[0])) <= MAX_LINE, lines[0]
     return lines[0]
 
 
