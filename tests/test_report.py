@@ -678,7 +678,8 @@ def test_page_renders_in_chromium(browser, runs, tmp_path, kind, figures):
         _not_blank(page, tmp_path)
         _readable(page)
         if kind == "step":
-            assert page.locator("table.sortable tbody tr").count() == 1  # the events table
+            events = page.locator("table.sortable").first  # the events table, before the panels
+            assert events.locator("tbody tr").count() == 1
     finally:
         page.close()
     assert errors == [] and remote == []

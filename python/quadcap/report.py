@@ -218,8 +218,9 @@ def _bokeh_resources() -> str:
     return _bokeh_js
 
 
-def _document(title: str, body: str, plots: Any = None) -> str:
-    """A complete page: `body` (HTML) then the Bokeh layout `plots`, everything inlined."""
+def _document(title: str, body: str, plots: Any = None, after: str = "") -> str:
+    """A complete page: `body` (HTML), the Bokeh layout `plots`, then `after` (HTML),
+    everything inlined."""
     script = div = resources = ""
     if plots is not None:
         from bokeh.embed import components
@@ -229,7 +230,7 @@ def _document(title: str, body: str, plots: Any = None) -> str:
     return (
         "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
         f"<title>{html.escape(title)}</title><style>{_CSS}</style>{resources}</head>"
-        f"<body>{body}{div}<script>{_SORT_JS}</script>{script}</body></html>\n"
+        f"<body>{body}{div}{after}<script>{_SORT_JS}</script>{script}</body></html>\n"
     )
 
 
@@ -996,13 +997,13 @@ def _replay_page(path: Path) -> str:
         + _header(header[1:])
         + "<h2>Fault events</h2>"
         + _events_table(s, clock)
-        + _outputs_table(s, clock)
-        + _rotor_health_table(s)
         + "".join(f"<p class='note'>{html.escape(n)}</p>" for n in notes)
         + "<h2>Panels</h2><p class='note'>Drag to pan, wheel to zoom the time axis (linked), "
         "click a legend entry to hide its trace.</p>"
     )
-    return _document(f"quadcap replay {path.name}", body, _layout(panels))
+    # below the panels, so that the first screen still shows them
+    details = _outputs_table(s, clock) + _rotor_health_table(s)
+    return _document(f"quadcap replay {path.name}", body, _layout(panels), details)
 
 
 # ---------------------------------------------------------------- the fleet page
