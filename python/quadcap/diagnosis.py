@@ -102,11 +102,6 @@ def outside_hover_model(
     # falling, and by more than the commands explain (the mirror of the ground test)
     falling = (a < -rule.free_fall * gravity) & (excess < -rule.ground_force)
     reasons[falling] = FREE_FALL  # to the attitude
-    # a spin is sustained: the yaw rate averaged over rule.window (a gyro's spike at a
-    # touch-down, one or two samples, is no spin)
-    dt = float(np.median(np.diff(time))) if len(time) > 1 else 1.0
-    spin = _moving_mean(np.abs(x[:, 6]), int(round(rule.window / dt)))
-    reasons[spin > np.radians(rule.yaw_rate_limit)] = SPINNING
     reasons[(np.abs(x[:, 0]) > limit) | (np.abs(x[:, 1]) > limit)] = ATTITUDE
     free = reasons == ""
     for a0, b0 in runs(reasons == GROUND):
@@ -114,6 +109,12 @@ def outside_hover_model(
         for c, d in runs(free & (x[:, 3] < level + rule.ground_effect)):
             if d == a0 or c == b0:  # the approach to this contact, or the climb away from it
                 reasons[c:d] = NEAR_GROUND
+    # A spin is sustained: the yaw rate averaged over rule.window. On or near the ground it is
+    # the ground's (a vehicle yawed round at its touch-down, as the shared PX4 log's 0.8 s from
+    # -1100 deg/s), not a loss of control.
+    dt = float(np.median(np.diff(time))) if len(time) > 1 else 1.0
+    spin = _moving_mean(np.abs(x[:, 6]), int(round(rule.window / dt)))
+    reasons[(spin > np.radians(rule.yaw_rate_limit)) & (reasons == "")] = SPINNING
     stretches: list[Stretch] = []
     for a0, b0 in runs(reasons != ""):
         on = np.flatnonzero(reasons[a0:b0] == GROUND)
