@@ -662,6 +662,7 @@ def _readable(page) -> None:
     assert size >= 12
 
 
+@pytest.mark.sampled(2)  # a browser each: the replay's and epsilon's pages by default
 @pytest.mark.parametrize(
     "kind, figures",
     [("step", REPLAY_PANELS), ("simulation", SIMULATION_PANELS), ("epsilon", 1), ("fit", 1)],
