@@ -194,7 +194,6 @@ def test_departures_against_a_brute_force_count():
         share=share,
         demand=demand,
         attitude=np.zeros((n, m)),
-        linear=np.ones(n, dtype=bool),
         at_limit=np.zeros((n, m), dtype=bool),
         below_floor=output < 1149.0,
         resolution=1e-3,

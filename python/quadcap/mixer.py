@@ -90,7 +90,6 @@ class Allocation:
     share: np.ndarray  # n x m the thrust share each output delivers (the mixer's units)
     demand: np.ndarray  # n x m the mixer's allocation of the logged demands
     attitude: np.ndarray  # n x m its attitude part (roll, pitch and yaw demands)
-    linear: np.ndarray  # n: every demand inside [0, 1], where the allocation is linear
     at_limit: np.ndarray  # n x m output at the mixer's own floor or ceiling
     below_floor: np.ndarray  # n x m output below the mixer's floor (spin_min's PWM)
     resolution: float  # the share of one us of PWM at hover, for the threshold's floor
@@ -99,6 +98,11 @@ class Allocation:
     battery: np.ndarray  # n BatVolt, ArduCopter's voltage scaling of the curve (PX4: 1)
     topic: str = "actuator_outputs"  # the outputs' topic and field (PX4 >= 1.14: actuator_motors)
     field: str = "output"
+
+    @property
+    def linear(self) -> np.ndarray:
+        """n: every demand inside [0, 1], where the allocation is linear."""
+        return np.all((self.demand > 0.0) & (self.demand < 1.0), axis=1)
 
     def output_of(self, share: np.ndarray) -> np.ndarray:
         """The PWM (us) that gives thrust `share` (n x m, clipped to [0, 1]) by the curve."""
@@ -165,7 +169,6 @@ def ardupilot_allocation(raw: RawLog, rotors: list[tuple[float, int]]) -> Alloca
         share=share,
         demand=demand,
         attitude=attitude,
-        linear=np.all((demand > 0.0) & (demand < 1.0), axis=1),
         at_limit=at_limit,
         below_floor=out < floor_pwm - 1.0,
         resolution=float(resolution),
@@ -274,7 +277,6 @@ def px4_allocation(
             share=share,
             demand=demand,
             attitude=attitude,
-            linear=np.all((demand > 0.0) & (demand < 1.0), axis=1),
             at_limit=at_limit,
             below_floor=below,
             resolution=resolution,
