@@ -265,11 +265,15 @@ def health_rows(row: dict[str, Any]) -> list[dict[str, Any]]:
 
 def write_rotor_health(path: str | Path, rows: list[dict[str, Any]]) -> None:
     """The CSV table of every log's whole-flight rotor health, atomically."""
+    _write_table(path, HEALTH_COLUMNS, [r for row in rows for r in health_rows(row)])
+
+
+def _write_table(path: str | Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> None:
+    """A CSV table of `rows` under `columns` (a missing cell is empty), atomically."""
     with hdf5.atomic_path(path) as tmp, open(tmp, "w", newline="") as out:
-        writer = csv.DictWriter(out, fieldnames=HEALTH_COLUMNS, restval="")
+        writer = csv.DictWriter(out, fieldnames=columns, restval="")
         writer.writeheader()
-        for row in rows:
-            writer.writerows(health_rows(row))
+        writer.writerows(rows)
 
 
 def _rounded(value: float | None) -> float | str:
@@ -279,8 +283,4 @@ def _rounded(value: float | None) -> float | str:
 
 def write_events(path: str | Path, rows: list[dict[str, Any]]) -> None:
     """The CSV table of every log's events, atomically."""
-    with hdf5.atomic_path(path) as tmp, open(tmp, "w", newline="") as out:
-        writer = csv.DictWriter(out, fieldnames=EVENT_COLUMNS, restval="")
-        writer.writeheader()
-        for row in rows:
-            writer.writerows(event_rows(row))
+    _write_table(path, EVENT_COLUMNS, [r for row in rows for r in event_rows(row)])
