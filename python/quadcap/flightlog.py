@@ -309,7 +309,7 @@ def _topic(log: RawLog, name: str, alternatives: tuple[str, ...] = ()) -> dict[s
     return columns
 
 
-def _first_present(log: RawLog, choice: str, names: tuple[str, ...], what: str) -> str:
+def first_present(log: RawLog, choice: str, names: tuple[str, ...], what: str) -> str:
     if choice != "auto":
         _topic(log, choice, tuple(n for n in names if n != choice))
         return choice
@@ -577,7 +577,7 @@ def _pwm_parameter(log: RawLog, names: tuple[str, ...], output: int) -> str | No
     return None
 
 
-def _pwm_limits(log: RawLog, settings: LogSettings, outputs: int) -> tuple[np.ndarray, ...]:
+def pwm_limits(log: RawLog, settings: LogSettings, outputs: int) -> tuple[np.ndarray, ...]:
     """Per output (j = 0 ..) its PWM min and max, each bound from the first PWM_PARAMETERS
     entry set in the log, else from log.pwm; and the source of each output's pair."""
     lo = np.full(outputs, settings.pwm_min)
@@ -701,8 +701,8 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
     flight window. `f_max` (N, airframe order) is the rotors' thrust at full throttle, for a
     thrust model that scales with it (thr_mdl_fac)."""
     m = len(f_max)  # settings.motors drives each of these once (config.parse_log)
-    rate_topic = _first_present(log, settings.rates, RATE_TOPICS, "body-rate")
-    command_topic = _first_present(log, settings.commands, COMMAND_TOPICS, "motor command")
+    rate_topic = first_present(log, settings.rates, RATE_TOPICS, "body-rate")
+    command_topic = first_present(log, settings.commands, COMMAND_TOPICS, "motor command")
     t_att, angles = attitude(log)
     t_rate, rates = body_rates(log, rate_topic)
     t_pos, vert = vertical(log)
@@ -774,7 +774,7 @@ def align(log: RawLog, settings: LogSettings, f_max: np.ndarray) -> FlightLog:
 
     info: dict[str, Any] = {"model": settings.thrust.model}
     if command_topic == "actuator_outputs":
-        lo, hi, source = _pwm_limits(log, settings, m)
+        lo, hi, source = pwm_limits(log, settings, m)
         order = np.array(settings.motors) - 1
         lo_r, hi_r = np.empty(m), np.empty(m)
         lo_r[order], hi_r[order] = lo, hi

@@ -60,9 +60,9 @@ from quadcap.dataflash import MOTOR_FUNCTION, frame_rotors
 from quadcap.flightlog import (
     COMMAND_FIELDS,
     RawLog,
-    _first_present,
-    _pwm_limits,
+    first_present,
     flight_window,
+    pwm_limits,
 )
 from quadcap.schema import ConfigError
 
@@ -237,7 +237,7 @@ def px4_allocation(
 ) -> tuple[Allocation, str] | None:
     """(the Allocation of a PX4 log, the demands' topics), outputs in motor-output order with
     `rotors` (angle, arm, spin, k_mu) the rotor each drives; None without PX4's demands."""
-    topic = _first_present(raw, settings.commands, COMMAND_TOPICS, "motor command")
+    topic = first_present(raw, settings.commands, COMMAND_TOPICS, "motor command")
     field, m = COMMAND_FIELDS[topic], len(rotors)
     outputs = raw.topics[(topic, 0)]
     missing = [k for k in range(m) if f"{field}[{k}]" not in outputs]
@@ -260,7 +260,7 @@ def px4_allocation(
         below = ~(out >= -unit)  # NaN: disarmed
     else:
         fac = float(raw.parameters.get("THR_MDL_FAC", PX4_THR_MDL_FAC))
-        lo_, hi_, _ = _pwm_limits(raw, settings, m)
+        lo_, hi_, _ = pwm_limits(raw, settings, m)
         lo, hi = (float(lo_[0]), float(hi_[0])) if np.ptp(lo_) == np.ptp(hi_) == 0 else (lo_, hi_)
         u = (out - lo_) / (hi_ - lo_)
         share = (1.0 - fac) * u + fac * u**2
